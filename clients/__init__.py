@@ -1,0 +1,1 @@
+"""Clients of the motion server: web viewer, recorder, renderer, monitor, control."""

@@ -1,0 +1,1 @@
+"""The glove daemon: serial glove and tracker drivers, calibration, publishing hand frames."""

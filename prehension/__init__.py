@@ -1,0 +1,1 @@
+"""prehension: the command-line entry point that starts every role."""

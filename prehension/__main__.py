@@ -1,0 +1,3 @@
+from prehension.cli import main
+
+raise SystemExit(main())

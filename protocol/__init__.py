@@ -1,0 +1,1 @@
+"""The wire contract, version 1: pure encode/decode of ZeroMQ multipart messages (no sockets)."""

@@ -1,0 +1,62 @@
+"""Shared fixtures for the whole suite (the one fixtures module).
+
+`run_cli` starts ``python -m prehension ...`` as a real process with the checkout on
+PYTHONPATH, so end-to-end tests exercise exactly what a user runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+class CliResult:
+    def __init__(self, proc: subprocess.CompletedProcess[str]):
+        self.returncode = proc.returncode
+        self.stdout = proc.stdout
+        self.stderr = proc.stderr
+
+    def json(self) -> Any:
+        return json.loads(self.stdout)
+
+
+@pytest.fixture
+def run_cli():
+    """run_cli(*args, timeout=60, input=None) -> CliResult (stdout, stderr, returncode, json())."""
+
+    def _run(*args: str, timeout: float = 60, input: str | None = None) -> CliResult:
+        proc = subprocess.run(
+            [sys.executable, "-m", "prehension", *map(str, args)],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=cli_env(),
+            cwd=ROOT,
+            input=input,
+        )
+        return CliResult(proc)
+
+    return _run
+
+
+@pytest.fixture
+def free_tcp_port():
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
