@@ -1,0 +1,219 @@
+"""Hand-center inverse kinematics over one side's 11-DOF arm (clavicle to wrist).
+
+Damped least squares on the geometric Jacobian, linearised at the current posture
+(the paper's Phillips et al. 1990 scheme), with
+
+* joint limits always respected: a joint that sits on a limit and is pushed outward
+  is removed from the Jacobian for that step (an active set), then every step is
+  clamped into the limits;
+* a secondary pull toward a natural posture (:data:`server.model.NATURAL_ARM_DEG`)
+  projected into the task's null space, so arms do not end with odd elbows;
+* restarts from the natural posture and seeded random postures when a cold solve
+  stalls (the rest posture has the elbow on its 0-degree limit);
+* a batch mode that solves many hands in one call; the single solve is a batch of
+  one, so both follow exactly the same arithmetic. The iteration itself is compiled
+  with numba (:mod:`server.ik_kernel` says why).
+
+Targets are hand-center poses (4, 4) in the actor's body frame (the exported URDF's
+root). Errors a caller expects (an unreachable target) are results with a reason;
+a broken contract (NaN, wrong shape) raises :class:`IKError`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from server.errors import ServerError
+from server import ik_kernel
+from server.model import ARM_DOFS, NATURAL_ARM_DEG, PREFIX, ActorModel, _side
+
+#: Success thresholds (the issue's targets).
+POSITION_TOLERANCE = 1e-3  # metres
+ORIENTATION_TOLERANCE_DEG = 1.0
+#: Metres per radian when position and orientation errors share one vector: 1 degree
+#: of hand rotation weighs like 3.5 mm of hand travel (about a forearm's length).
+ORIENTATION_SCALE = 0.2
+DAMPING = 0.01  # metres; the DLS lambda
+NULL_SPACE_GAIN = 0.05  # per iteration, toward the natural posture
+MAX_STEP_RAD = 0.6  # largest joint change per iteration
+MAX_ITERATIONS = 60  # per try
+RESTARTS = 16  # tries after the first one, while the target is not reached
+RESTART_SPREAD = 0.8  # random restarts within +-80 % of each joint's half range
+
+REASONS = ("converged", "unreachable", "iteration_limit")
+
+
+class IKError(ServerError):
+    """A malformed IK request: non-finite or badly shaped target or posture."""
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Outcome of one solve. ``posture`` (n,) degrees is the whole actor's posture
+    (only the side's arm DOFs changed); errors are the reached vs target hand-center
+    pose: metres and degrees. ``reason`` is one of :data:`REASONS`."""
+
+    posture: np.ndarray
+    success: bool
+    position_error: float
+    orientation_error_deg: float
+    iterations: int
+    reason: str
+    hand_center: np.ndarray  # (4, 4) pose reached
+
+
+@dataclass(frozen=True, eq=False)
+class ArmChain:
+    """One side's arm as flat arrays (radians, metres, rest-aligned frames)."""
+
+    dofs: np.ndarray  # (11,) indices into the actor's DOF vector
+    offsets: np.ndarray  # (11, 3) each joint's offset in the previous joint's frame
+    axes: np.ndarray  # (11, 3)
+    skew: np.ndarray  # (11, 3, 3)
+    skew2: np.ndarray  # (11, 3, 3)
+    tool_offset: np.ndarray  # (3,) hand center in the wrist_pivot frame
+    tool_rotation: np.ndarray  # (3, 3)
+    lower: np.ndarray  # (11,) radians
+    upper: np.ndarray
+    natural: np.ndarray  # (11,) radians
+
+
+@lru_cache(maxsize=64)
+def arm_chain(model: ActorModel, side: str) -> ArmChain:
+    prefix = PREFIX[_side(side)]
+    joints = [model.joint(prefix + d) for d in ARM_DOFS]
+    for parent, child in zip(joints, joints[1:]):
+        assert model.joint_parent[child] == parent, "arm DOFs must form a chain"
+    assert model.joint_parent[joints[0]] < 0, "the clavicle hangs off the body frame"
+    hc = model.hand_center_joint(side)
+    assert model.joint_parent[hc] == joints[-1]
+    axes = model.joint_axis[joints]
+    K = np.zeros((11, 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = axes[:, 2], -axes[:, 1], axes[:, 0]
+    dofs = np.array([model.dof(prefix + d) for d in ARM_DOFS])
+    limits = np.radians(model.dof_limits[dofs])
+    natural = np.radians([NATURAL_ARM_DEG.get(d, 0.0) for d in ARM_DOFS])
+    return ArmChain(dofs, model.joint_offset[joints].copy(), axes.copy(), K, K @ K,
+                    model.joint_offset[hc].copy(), model.joint_rotation[hc].copy(),
+                    limits[:, 0].copy(), limits[:, 1].copy(), natural)
+
+
+def chain_fk(chain: ArmChain, theta: np.ndarray):
+    """Batched chain FK. theta (B, 11) radians -> joint rotations (B, 11, 3, 3),
+    joint positions (B, 11, 3), hand-center rotation (B, 3, 3), position (B, 3)."""
+    s = np.sin(theta)[..., None, None]
+    c = np.cos(theta)[..., None, None]
+    local = np.eye(3) + s * chain.skew + (1.0 - c) * chain.skew2
+    B = theta.shape[0]
+    Rw = np.empty((B, 11, 3, 3))
+    pw = np.empty((B, 11, 3))
+    R = np.broadcast_to(np.eye(3), (B, 3, 3))
+    p = np.zeros((B, 3))
+    for i in range(11):
+        p = p + R @ chain.offsets[i]
+        R = R @ local[:, i]
+        Rw[:, i] = R
+        pw[:, i] = p
+    return Rw, pw, R @ chain.tool_rotation, p + R @ chain.tool_offset
+
+
+def _validate_targets(targets: np.ndarray) -> np.ndarray:
+    T = np.asarray(targets, float)
+    if T.ndim < 2 or T.shape[-2:] != (4, 4):
+        raise IKError(f"targets must be (..., 4, 4) poses, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise IKError("target contains non-finite values")
+    R = T[..., :3, :3]
+    if not np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), atol=1e-6) or not np.allclose(np.linalg.det(R), 1.0, atol=1e-6):
+        raise IKError("target rotation is not a rotation matrix")
+    return T
+
+
+
+class ArmIK:
+    """IK for one side of one actor model. Reuse it: the chain is precomputed.
+
+    ``orientation_weight`` 1 solves the full 6-D hand-center pose, 0 position only,
+    values between trade orientation accuracy for reach.
+    """
+
+    def __init__(self, model: ActorModel, side: str, *, orientation_weight: float = 1.0,
+                 max_iterations: int = MAX_ITERATIONS, restarts: int = RESTARTS, seed: int = 0):
+        if not 0.0 <= orientation_weight <= 1.0:
+            raise IKError("orientation_weight must be within [0, 1]")
+        self.model = model
+        self.side = _side(side)
+        self.chain = arm_chain(model, side)
+        self.orientation_weight = float(orientation_weight)
+        self.max_iterations = int(max_iterations)
+        # Restart postures: the natural posture, then seeded random postures. The same
+        # table serves every target, so a batch gives exactly the one-by-one answers.
+        c = self.chain
+        mid, half = (c.lower + c.upper) / 2, (c.upper - c.lower) / 2
+        rng = np.random.default_rng(seed)
+        random_starts = mid + half * rng.uniform(-RESTART_SPREAD, RESTART_SPREAD, size=(max(restarts - 1, 0), 11))
+        self._starts = np.ascontiguousarray(np.vstack([c.natural[None], random_starts])[:max(restarts, 0)])
+
+    def solve(self, target: np.ndarray, initial: np.ndarray | None = None) -> IKResult:
+        """Solve one target (4, 4) from ``initial`` (n,) degrees (default: rest)."""
+        T = _validate_targets(target)
+        if T.shape != (4, 4):
+            raise IKError(f"solve takes one (4, 4) target, got shape {T.shape}; use solve_batch")
+        return self._solve(T[None], self._initial(initial, 1))[0]
+
+    def solve_batch(self, targets: np.ndarray, initial: np.ndarray | None = None) -> list[IKResult]:
+        """Solve B targets (B, 4, 4) from ``initial`` (n,) or (B, n) degrees."""
+        T = _validate_targets(targets)
+        if T.ndim != 3:
+            raise IKError(f"solve_batch takes (B, 4, 4) targets, got shape {T.shape}")
+        return self._solve(T, self._initial(initial, T.shape[0]))
+
+    def _initial(self, initial, B: int) -> np.ndarray:
+        n = self.model.n_dofs
+        if initial is None:
+            return np.zeros((B, n))
+        q = np.array(initial, float)
+        if q.ndim == 1:
+            q = np.broadcast_to(q, (B, n)).copy()
+        if q.shape != (B, n):
+            raise IKError(f"initial posture must be ({n},) or ({B}, {n}) degrees, got shape {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise IKError("initial posture contains non-finite values")
+        return self.model.clamp(q)
+
+    def _solve(self, T: np.ndarray, q0: np.ndarray) -> list[IKResult]:
+        c = self.chain
+        theta0 = np.ascontiguousarray(np.radians(q0[:, c.dofs]))
+        theta, pe, oe, its, reason, reached = ik_kernel.solve_batch(
+            c.offsets, c.axes, c.tool_offset, c.tool_rotation, c.lower, c.upper, c.natural,
+            np.ascontiguousarray(T), theta0, self._starts, self.orientation_weight * ORIENTATION_SCALE,
+            self.max_iterations, NULL_SPACE_GAIN, DAMPING, MAX_STEP_RAD,
+            0.5 * POSITION_TOLERANCE, np.radians(0.5 * ORIENTATION_TOLERANCE_DEG),
+            POSITION_TOLERANCE, np.radians(ORIENTATION_TOLERANCE_DEG))
+        ok = self._ok(pe, oe)
+        q = q0.copy()
+        q[:, c.dofs] = np.degrees(theta)
+        oe_deg = np.degrees(oe)
+        return [IKResult(q[b], bool(ok[b]), float(pe[b]), float(oe_deg[b]), int(its[b]),
+                         "converged" if ok[b] else
+                         ("iteration_limit" if reason[b] == ik_kernel.ITERATION_LIMIT else "unreachable"),
+                         reached[b]) for b in range(T.shape[0])]
+
+    def _ok(self, pe: np.ndarray, oe: np.ndarray) -> np.ndarray:
+        ok = pe <= POSITION_TOLERANCE
+        if self.orientation_weight > 0:
+            ok &= np.degrees(oe) <= ORIENTATION_TOLERANCE_DEG
+        return ok
+
+
+def pose_from(position, rotation=None) -> np.ndarray:
+    """(4, 4) pose from a position (3,) and an optional rotation (3, 3)."""
+    T = np.eye(4)
+    T[:3, 3] = position
+    if rotation is not None:
+        T[:3, :3] = rotation
+    return T
