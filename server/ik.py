@@ -177,7 +177,7 @@ class ArmIK:
         if initial is None:
             return np.zeros((B, n))
         q = np.array(initial, float)
-        if q.ndim == 1:
+        if q.shape == (n,):
             q = np.broadcast_to(q, (B, n)).copy()
         if q.shape != (B, n):
             raise IKError(f"initial posture must be ({n},) or ({B}, {n}) degrees, got shape {q.shape}")

@@ -15,18 +15,12 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from server.model import PREFIX, ActorModel, _side
+from server.spatial import matrix_to_rpy
 
 
 def _rpy(r: np.ndarray) -> tuple[float, float, float]:
-    """URDF rpy (fixed X, then Y, then Z: R = Rz(yaw) Ry(pitch) Rx(roll))."""
-    pitch = math.asin(max(-1.0, min(1.0, -r[2, 0])))
-    if abs(r[2, 0]) < 1 - 1e-12:
-        roll = math.atan2(r[2, 1], r[2, 2])
-        yaw = math.atan2(r[1, 0], r[0, 0])
-    else:  # gimbal lock: put everything in yaw
-        roll = 0.0
-        yaw = math.atan2(-r[0, 1], r[1, 1])
-    return roll, pitch, yaw
+    """URDF rpy in radians (fixed X, then Y, then Z: R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    return tuple(math.radians(v) for v in matrix_to_rpy(r))
 
 
 def _f(values) -> str:
