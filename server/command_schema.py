@@ -19,6 +19,7 @@ logged, compared and sent as they are. docs/commands.md lists every command.
 
 from __future__ import annotations
 
+import logging
 import math
 import numbers
 import re
@@ -27,6 +28,8 @@ from types import MappingProxyType
 from typing import Any, Callable, ClassVar, Mapping
 
 from server.errors import ServerError
+
+log = logging.getLogger(__name__)
 
 PROTOCOL_VERSION = 1
 
@@ -292,11 +295,12 @@ def _mapping(value: Any, path: str) -> Mapping[str, Any]:
 
 
 def _reject_unknown(given: Mapping[str, Any], known: set[str], path: str, strict: bool) -> None:
-    if strict:
-        for key in given:
-            if key not in known:
-                where = f"{path}.{key}" if path else str(key)
+    for key in given:
+        if key not in known:
+            where = f"{path}.{key}" if path else str(key)
+            if strict:
                 raise _Bad(where, f"unknown field (expected {', '.join(sorted(known)) or 'none'})")
+            log.debug("ignoring unknown field %r", where)
 
 
 def _require(params: Mapping[str, Any], key: str, path: str) -> Any:

@@ -209,7 +209,7 @@ class _Builder:
                 raise self.fail(self.lines.entry(array, index)[0], f"{array} entry {index + 1} must be a table")
         return value
 
-    def _command(self, cmd: str, args: Mapping[str, Any], array: str, index: int,
+    def _command(self, cmd: str, args: Mapping[str, Any], array: str,
                  block: tuple[int, int], label: str) -> Command:
         try:
             return parse_command(cmd, args, strict=True)
@@ -222,7 +222,7 @@ class _Builder:
         out = []
         for index, entry in enumerate(self._tables(data, array)):
             block = self.lines.entry(array, index)
-            command = self._command(cmd, entry, array, index, block, f"[[{array}]] {index + 1}")
+            command = self._command(cmd, entry, array, block, f"[[{array}]] {index + 1}")
             self._declare(command, block[0])
             out.append(command)
         return out

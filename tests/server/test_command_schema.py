@@ -345,3 +345,32 @@ def test_catalog_lists_every_field_and_docs_mention_them():
         for f in entry["fields"]:
             assert f"`{f['key']}`" in doc, (entry["cmd"], f["key"])
             assert f["required"] == ("default" not in f)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+names = st.from_regex(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,20}", fullmatch=True)
+
+
+@settings(max_examples=80, deadline=None)
+@given(actor=names, obj=names, hands=st.sampled_from(["auto", "left", "right", "both"]),
+       strategy=st.sampled_from(["auto", "pinch", "tripod", "lateral", "wrap", "disk"]),
+       duration=st.floats(1e-3, 3600), profile=st.sampled_from(["poly", "linear", "minjerk"]),
+       n=st.integers(1, 20), wait=st.booleans())
+def test_property_grasp_round_trip(actor, obj, hands, strategy, duration, profile, n, wait):
+    args = dict(actor=actor, object=obj, hands=hands, strategy=strategy, duration=duration,
+                profile=profile, n=n, wait=wait)
+    command = parse_command("grasp", args)
+    assert command.to_args() == args
+    assert parse_command("grasp", command.to_args(), strict=True) == command
+
+
+@settings(max_examples=80, deadline=None)
+@given(position=st.tuples(*[st.floats(-10, 10)] * 3), rpy=st.tuples(*[st.floats(-360, 360)] * 3))
+def test_property_rpy_poses_are_rigid_and_stable(position, rpy):
+    command = parse_command("move_object", {"name": "o", "position": list(position), "rpy": list(rpy)})
+    r = [row[:3] for row in command.pose[:3]]
+    for i in range(3):
+        for j in range(3):
+            assert sum(r[i][k] * r[j][k] for k in range(3)) == pytest.approx(1.0 if i == j else 0.0, abs=1e-9)
+    assert parse_command("move_object", command.to_args()) == command

@@ -228,3 +228,23 @@ def test_batch_validation_and_broadcast():
         TrajectoryBatch(np.zeros(3), np.ones(3), 0.0, 1.0)
     with pytest.raises(MotionError):
         batch.at(math.nan)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+finite = st.floats(-720, 720, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(q0=st.lists(finite, min_size=1, max_size=6), delta=st.lists(finite, min_size=6, max_size=6),
+       duration=st.floats(0.01, 10), profile=st.sampled_from(PROFILES), n=st.integers(1, 12),
+       frac=st.floats(-0.5, 1.5))
+def test_property_position_stays_between_the_ends(q0, delta, duration, profile, n, frac):
+    q0 = np.array(q0)
+    q1 = q0 + np.array(delta[: len(q0)])
+    traj = JointTrajectory(q0, q1, 0.0, duration, profile, n)
+    q = traj.at(frac * duration)
+    lo, hi = np.minimum(q0, q1), np.maximum(q0, q1)
+    assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
+    # velocity points from q0 toward q1 (never backwards)
+    assert np.all(traj.velocity(frac * duration) * (q1 - q0) >= -1e-9)
