@@ -330,3 +330,33 @@ def test_example_in_docs_parses():
     assert [c.cmd for _, c in sc.timeline] == ["grasp", "give", "add_object", "grasp", "release", "grasp",
                                                "release", "handshake"]
     assert sc.objects[1].params["extents"] == (0.8, 0.8, 0.94)
+
+
+def test_composite_written_as_sub_arrays():
+    text = textwrap.dedent("""\
+        [[objects]]
+        name = "lamp"
+        shape = "composite"
+
+        [[objects.params.parts]]
+        shape = "cylinder"
+        params = { radius = 0.02, height = 0.4 }
+
+        [[objects.params.parts]]
+        shape = "frustum"
+        position = [0, 0, 0.25]
+        params = { bottom_radius = 0.12, top_radius = 0.05, height = 0.15 }
+
+        [[objects]]
+        name = "cup"
+        shape = "cylinder"
+        params = { radius = 0.04, height = 0.1 }
+    """)
+    sc = parse_scenario(text, "lamp.toml")
+    lamp = sc.objects[0]
+    assert [p["shape"] for p in lamp.params["parts"]] == ["cylinder", "frustum"]
+    assert lamp.params["parts"][1]["pose"][2][3] == 0.25
+    assert sc.objects[1].name == "cup"
+    bad = text.replace("top_radius = 0.05", "top_radius = -0.05")
+    err = error_of(bad)
+    assert err.line == line_no(bad, "[[objects.params.parts]]") and "params.parts[1].params.top_radius" in err.reason
