@@ -414,7 +414,7 @@ def build_model(height: float = A.DEFAULT_HEIGHT, hand_length: float | None = No
 
     b = _Builder()
     b.add("pelvis", None, (0.0, 0.0, A.HIP_HEIGHT * H))
-    b.add("neck", None, np.array(A.NECK_BASE) * H)
+    b.add("neck", "pelvis", np.array(A.NECK_BASE) * H)
     b.add("head", "neck", np.array(A.HEAD_CENTER) * H)
     b.volume("torso", "box", {"extents": [e * H for e in A.TORSO_EXTENTS]}, None, (0.0, 0.0, A.TORSO_CENTER_Z * H))
     b.volume("neck", "cylinder", {"radius": A.NECK_RADIUS * H, "height": A.NECK_HEIGHT * H}, None,
