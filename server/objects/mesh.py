@@ -1,0 +1,426 @@
+"""Triangle-mesh objects: exact signed distance through a sampled k-d tree broad phase and
+an exact, vectorised point–triangle narrow phase; signs from angle-weighted pseudo-normals.
+
+Why this design (see docs/objects.md for figures):
+
+* Broad phase. Every triangle is covered by sample points (its centroid, or the centroids
+  of an n×n subdivision for triangles much larger than the typical one) such that every
+  point of triangle T lies within ``h`` of one of T's samples. A scipy cKDTree over the
+  samples answers "k nearest samples" for a whole batch in one C call. If the best exact
+  distance found among the candidates' triangles is d and the k-th sample is at distance
+  d_k, any triangle with no sample among the k is at least d_k − h away; so d ≤ d_k − h
+  proves the answer exact. Points that fail the proof are retried with a larger k and,
+  if still unproven, with a ball query of radius d + h (exact by the same argument). No
+  new dependency (rtree/embree) is needed and the tree is built once per mesh.
+* Narrow phase. Ericson's closest-point-on-triangle region test, written so the per-pair
+  work is one (3×3)·p product plus scalar arithmetic: the edge vectors' dot products are
+  precomputed per triangle, the squared distance is expanded from barycentrics, and only
+  each point's winning triangle gets its closest point rebuilt in 3-D.
+* Sign. The closest point's feature (face, edge or vertex, from the region test) gives
+  its angle-weighted pseudo-normal (Bærentzen & Aanæs 2005); sign(dot(p − c, pn)) is the
+  exact inside/outside for a closed, consistently wound mesh. For an open mesh the same
+  rule says on which side of the nearest feature the point is (front = the side the
+  winding's normals face); that is no inside/outside but is stable and continuous away
+  from the boundary. ``is_closed`` tells which case applies.
+
+Everything is precomputed in the mesh's local frame; the object's pose only transforms
+query points, so moving a mesh object costs nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from server.objects.base import ZERO_LENGTH, ObjectError, SolidObject, check_keys
+
+log = logging.getLogger(__name__)
+
+# Hierarchy shape: triangles per leaf and children per inner node. Wide and shallow so a
+# batch query takes few numpy steps (one per level).
+LEAF_SIZE = 8
+BRANCH = 8
+# Nearest samples whose triangles are tested first; their proof settles most points near
+# the surface without touching the hierarchy.
+FIRST_K = 8
+# No triangle is split finer than this many parts per edge (bounds the sample count for a
+# mesh mixing huge and tiny triangles); the proof uses the actual covering radius anyway.
+MAX_SPLIT = 64
+# Total samples allowed as a multiple of the face count before the spacing is coarsened.
+MAX_SAMPLES_PER_FACE = 8
+
+# Closest-point feature codes (index into the per-triangle pseudo-normal table).
+FACE, VERT_A, VERT_B, VERT_C, EDGE_AB, EDGE_BC, EDGE_CA = range(7)
+
+# Per edge index k (AB, CA walked from A, BC): the feature codes of its start, end, interior.
+_EDGE_START = np.array([VERT_A, VERT_A, VERT_B])
+_EDGE_END = np.array([VERT_B, VERT_C, VERT_C])
+_EDGE_CODE = np.array([EDGE_AB, EDGE_CA, EDGE_BC])
+
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+
+
+def _split_pattern(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Barycentric (v, w) of the centroids of the n² congruent sub-triangles of a triangle
+    split n times per edge (each has 1/n of the parent's centroid-to-vertex distance)."""
+    v, w = [], []
+    for i in range(n):
+        for j in range(n - i):
+            v.append((i + 1.0 / 3.0) / n)
+            w.append((j + 1.0 / 3.0) / n)
+            if i + j <= n - 2:
+                v.append((i + 2.0 / 3.0) / n)
+                w.append((j + 2.0 / 3.0) / n)
+    return np.array(v), np.array(w)
+
+
+class TriangleProximity:
+    """Precomputed exact closest-point / signed-distance queries on a triangle mesh, in the
+    mesh's own frame.
+
+    mesh : a trimesh.Trimesh with merged vertices and no degenerate faces (MeshObject
+    prepares it). Construction is O(F log F); queries are described in the module docstring.
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh):
+        tri = np.asarray(mesh.triangles, dtype=np.float64)  # (F, 3, 3)
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        ab, ac = b - a, c - a
+        self._a, self._ab, self._ac = a, ab, ac
+        e11 = np.einsum("ij,ij->i", ab, ab)
+        e12 = np.einsum("ij,ij->i", ab, ac)
+        e22 = np.einsum("ij,ij->i", ac, ac)
+        det = e11 * e22 - e12 * e12  # > 0: degenerate faces were removed
+        ebc = e11 - 2.0 * e12 + e22  # |bc|²
+        # Packed per-triangle table so each candidate costs one gather:
+        # 0:9 rows a, ab, ac | 9 a·a | 10 ab·a | 11 ac·a | 12:15 inverse Gram g11 g12 g22 |
+        # 15 e11 | 16 e12 | 17 e22 | 18:21 squared lengths of AB, CA, BC.
+        self._table = np.ascontiguousarray(np.column_stack([
+            a, ab, ac,
+            np.einsum("ij,ij->i", a, a), np.einsum("ij,ij->i", ab, a), np.einsum("ij,ij->i", ac, a),
+            e22 / det, -e12 / det, e11 / det,
+            e11, e12, e22,
+            e11, e22, ebc,
+        ]))
+        self._pseudo = self._pseudo_normals(mesh)
+        self._build_samples(tri)
+        self._build_tree(tri)
+
+    @staticmethod
+    def _pseudo_normals(mesh: trimesh.Trimesh) -> np.ndarray:
+        """(F, 7, 3) pseudo-normal of each triangle's face, vertices A B C and edges AB BC CA."""
+        faces = np.asarray(mesh.faces)
+        fn = np.asarray(mesh.face_normals, dtype=np.float64)
+        nf = len(faces)
+        vertex_pn = np.zeros((len(mesh.vertices), 3))
+        np.add.at(vertex_pn, faces.ravel(), (fn[:, None, :] * np.asarray(mesh.face_angles)[:, :, None]).reshape(-1, 3))
+        # mesh.edges lists each face's edges (0,1), (1,2), (2,0): AB, BC, CA in order.
+        inverse = np.asarray(mesh.edges_unique_inverse)
+        edge_pn = np.zeros((len(mesh.edges_unique), 3))
+        np.add.at(edge_pn, inverse, np.repeat(fn, 3, axis=0))
+        table = np.empty((nf, 7, 3))
+        table[:, FACE] = fn
+        table[:, VERT_A:VERT_C + 1] = vertex_pn[faces]
+        table[:, EDGE_AB:EDGE_CA + 1] = edge_pn[inverse.reshape(nf, 3)]
+        norm = np.linalg.norm(table, axis=2, keepdims=True)
+        return table / np.where(norm > 0.0, norm, 1.0)
+
+    def _build_samples(self, tri: np.ndarray) -> None:
+        centroid = tri.mean(axis=1)
+        reach = np.linalg.norm(tri - centroid[:, None], axis=2).max(axis=1)  # (F,)
+        spacing = float(np.median(reach))
+        while True:
+            split = np.clip(np.ceil(reach / max(spacing, 1e-300)), 1, MAX_SPLIT).astype(int)
+            if (split**2).sum() <= MAX_SAMPLES_PER_FACE * len(tri) or spacing >= reach.max():
+                break
+            spacing *= 1.5
+        points, owner = [centroid[split == 1]], [np.flatnonzero(split == 1)]
+        for n in np.unique(split[split > 1]):
+            ids = np.flatnonzero(split == n)
+            v, w = _split_pattern(int(n))
+            pts = (self._a[ids, None] + v[None, :, None] * self._ab[ids, None] + w[None, :, None] * self._ac[ids, None])
+            points.append(pts.reshape(-1, 3))
+            owner.append(np.repeat(ids, len(v)))
+        self._sample_owner = np.concatenate(owner)
+        self._tree = cKDTree(np.concatenate(points))
+        # Covering radius: every point of a triangle is this close to one of its samples.
+        self._cover = float((reach / split).max()) * (1.0 + 1e-9)
+        self.sample_count = len(self._sample_owner)
+
+    def _build_tree(self, tri: np.ndarray) -> None:
+        """Implicit wide bounding-volume hierarchy: triangles ordered by recursive median
+        splits of their centroids along the widest axis (split sizes kept multiples of
+        LEAF_SIZE, so consecutive runs are spatially compact), leaves of LEAF_SIZE
+        consecutive triangles, each level grouping BRANCH consecutive nodes; every node
+        stores the exact AABB of its triangles."""
+        centroid = tri.mean(axis=1)
+        order = np.arange(len(tri))
+        stack = [(0, len(tri))]
+        while stack:
+            lo, hi = stack.pop()
+            if hi - lo <= LEAF_SIZE:
+                continue
+            ids = order[lo:hi]
+            c = centroid[ids]
+            axis = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
+            half = max(LEAF_SIZE, ((hi - lo) // 2 + LEAF_SIZE - 1) // LEAF_SIZE * LEAF_SIZE)
+            if half >= hi - lo:
+                continue
+            order[lo:hi] = ids[np.argpartition(c[:, axis], half)]
+            stack += [(lo, lo + half), (lo + half, hi)]
+        self._order = order
+        t_lo, t_hi = tri.min(axis=1)[self._order], tri.max(axis=1)[self._order]
+        self._tri_box = np.column_stack([0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)])
+        starts = np.arange(0, len(tri), LEAF_SIZE)
+        self._level_lo = [np.minimum.reduceat(t_lo, starts)]
+        self._level_hi = [np.maximum.reduceat(t_hi, starts)]
+        while len(self._level_lo[-1]) > BRANCH:
+            starts = np.arange(0, len(self._level_lo[-1]), BRANCH)
+            self._level_lo.append(np.minimum.reduceat(self._level_lo[-1], starts))
+            self._level_hi.append(np.maximum.reduceat(self._level_hi[-1], starts))
+        self._level_count = [len(b) for b in self._level_lo]
+        # Packed (centre, half-extent) rows: one gather per level in the traversal.
+        self._level_box = [np.column_stack([0.5 * (lo + hi), 0.5 * (hi - lo)])
+                           for lo, hi in zip(self._level_lo, self._level_hi)]
+
+    # -- narrow phase -----------------------------------------------------------------
+    def _pair_distance2(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Squared distance from p[i] to triangle t[i] ((m, 3) and (m,) aligned).
+
+        Written for few numpy calls: one gather of the packed per-triangle table, one
+        einsum for a·p, ab·p, ac·p; the three edges are handled as one (m, 3) array and
+        the face by barycentrics from the precomputed inverse Gram matrix."""
+        row = self._table[t]  # (m, 21)
+        x = np.einsum("mij,mj->mi", row[:, :9].reshape(-1, 3, 3), p)
+        ap2 = np.einsum("ij,ij->i", p, p) - 2.0 * x[:, 0] + row[:, 9]
+        d1 = x[:, 1] - row[:, 10]  # ab·(p − a)
+        d2 = x[:, 2] - row[:, 11]  # ac·(p − a)
+        # Face: barycentrics of the projection; inside the triangle the plane distance wins.
+        v = row[:, 12] * d1 + row[:, 13] * d2
+        w = row[:, 13] * d1 + row[:, 14] * d2
+        face = ap2 - (v * d1 + w * d2)
+        inside = (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
+        # Edges AB, CA (from A) and BC (from B): dot of the start→p vector with the edge.
+        dots = np.stack([d1, d2, d2 - d1 - row[:, 16] + row[:, 15]], axis=1)  # (m, 3)
+        starts = np.stack([ap2, ap2, ap2 - 2.0 * d1 + row[:, 15]], axis=1)
+        lens = row[:, 18:21]
+        s = np.clip(dots / lens, 0.0, 1.0)
+        edge = (starts - s * (2.0 * dots - s * lens)).min(axis=1)
+        return np.maximum(np.where(inside, face, edge), 0.0)
+
+    def _closest_on(self, p: np.ndarray, t: np.ndarray):
+        """Closest point (m, 3) and feature code (m,) of p[i] on triangle t[i]; the same
+        arithmetic as _pair_distance2, then (v, w) of the winning face or edge."""
+        row = self._table[t]
+        x = np.einsum("mij,mj->mi", row[:, :9].reshape(-1, 3, 3), p)
+        ap2 = np.einsum("ij,ij->i", p, p) - 2.0 * x[:, 0] + row[:, 9]
+        d1 = x[:, 1] - row[:, 10]
+        d2 = x[:, 2] - row[:, 11]
+        v = row[:, 12] * d1 + row[:, 13] * d2
+        w = row[:, 13] * d1 + row[:, 14] * d2
+        inside = (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
+        dots = np.stack([d1, d2, d2 - d1 - row[:, 16] + row[:, 15]], axis=1)
+        starts = np.stack([ap2, ap2, ap2 - 2.0 * d1 + row[:, 15]], axis=1)
+        lens = row[:, 18:21]
+        s = np.clip(dots / lens, 0.0, 1.0)
+        k = np.argmin(starts - s * (2.0 * dots - s * lens), axis=1)
+        sk = s[np.arange(len(t)), k]
+        # Edge k: 0 = AB at (v, w) = (s, 0); 1 = CA walked A→C at (0, s); 2 = BC at (1 − s, s).
+        v = np.where(inside, v, np.where(k == 0, sk, np.where(k == 2, 1.0 - sk, 0.0)))
+        w = np.where(inside, w, np.where(k == 0, 0.0, sk))
+        closest = row[:, 0:3] + v[:, None] * row[:, 3:6] + w[:, None] * row[:, 6:9]
+        code = np.where(sk <= 0.0, _EDGE_START[k], np.where(sk >= 1.0, _EDGE_END[k], _EDGE_CODE[k]))
+        return closest, np.where(inside, FACE, code)
+
+    # -- queries ---------------------------------------------------------------------------
+    def query(self, q: np.ndarray):
+        """Local points (n, 3) → signed distance (n,), closest (n, 3), outward unit normal
+        (n, 3), triangle index (n,). Exact (to rounding) for every point."""
+        n = len(q)
+        if n == 0:
+            return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.intp)
+        k = min(FIRST_K, self.sample_count)
+        sd, si = self._tree.query(q, k=k)
+        sd, si = np.reshape(sd, (n, k)), np.reshape(si, (n, k))
+        cand = self._sample_owner[si]
+        d2 = self._pair_distance2(np.repeat(q, k, axis=0), cand.ravel()).reshape(n, k)
+        rows = np.arange(n)
+        j = np.argmin(d2, axis=1)
+        best_t, best_d2 = cand[rows, j], d2[rows, j]
+        if k < self.sample_count:
+            # A triangle none of whose samples is among the k is at least sd_k − cover away.
+            unproven = np.flatnonzero(np.sqrt(best_d2) > sd[:, -1] - self._cover)
+            if len(unproven):
+                self._descend(q, unproven, best_t, best_d2)
+        return self._finish(q, best_t)
+
+    def _descend(self, q: np.ndarray, todo: np.ndarray, best_t: np.ndarray, best_d2: np.ndarray) -> None:
+        """Exact answer for points the sample proof did not settle: walk the hierarchy one
+        level per step for all of them at once, pruning boxes farther than the current best
+        (which the k-nearest pass made tight), then test the surviving triangles."""
+        qs = q[todo]
+        limit2 = best_d2[todo] * (1.0 + 1e-9) + ZERO_LENGTH**2
+        top = self._level_count[-1]
+        point = np.repeat(np.arange(len(todo)), top)
+        node = np.tile(np.arange(top), len(todo))
+        for level in range(len(self._level_count) - 1, -1, -1):
+            box = self._level_box[level][node]  # (m, 6): centre, half-extent
+            gap = np.maximum(np.abs(qs[point] - box[:, :3]) - box[:, 3:], 0.0)
+            keep = np.einsum("ij,ij->i", gap, gap) <= limit2[point]
+            width = BRANCH if level > 0 else LEAF_SIZE
+            count = self._level_count[level - 1] if level > 0 else len(self._order)
+            child = (node[keep, None] * width + np.arange(width)).ravel()
+            point = np.repeat(point[keep], width)
+            valid = child < count
+            point, node = point[valid], child[valid]
+        box = self._tri_box[node]
+        gap = np.maximum(np.abs(qs[point] - box[:, :3]) - box[:, 3:], 0.0)
+        keep = np.einsum("ij,ij->i", gap, gap) <= limit2[point]
+        point, tri = point[keep], self._order[node[keep]]
+        d2 = self._pair_distance2(qs[point], tri)
+        # Per point the candidate with the least d2: sort by (point, d2), take group firsts.
+        # The current best triangle always survives the pruning, so every point has one.
+        order = np.lexsort((d2, point))
+        first = order[np.r_[True, point[order[1:]] != point[order[:-1]]]]
+        best_t[todo[point[first]]] = tri[first]
+
+    def _finish(self, q: np.ndarray, t: np.ndarray):
+        closest, region = self._closest_on(q, t)
+        diff = q - closest
+        dist = np.linalg.norm(diff, axis=1)
+        pn = self._pseudo[t, region]
+        sign = np.where(np.einsum("ij,ij->i", diff, pn) < 0.0, -1.0, 1.0)
+        off = dist > ZERO_LENGTH
+        normal = pn.copy()
+        normal[off] = sign[off, None] * diff[off] / dist[off, None]
+        return sign * dist, closest, normal, t
+
+
+def _load_mesh_file(path: Any) -> trimesh.Trimesh:
+    if not isinstance(path, (str, os.PathLike)) or str(path) == "":
+        raise ObjectError(f"mesh params: 'path' must be a file path string, got {type(path).__name__}")
+    p = Path(path)
+    if not p.is_file():
+        raise ObjectError(f"mesh file not found: {p}")
+    try:
+        loaded = trimesh.load(str(p), force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for malformed files
+        raise ObjectError(f"cannot read mesh file {p}: {exc}") from None
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise ObjectError(f"mesh file {p} holds no triangle mesh")
+    return loaded
+
+
+def _mesh_from_arrays(vertices: Any, faces: Any) -> trimesh.Trimesh:
+    try:
+        v = np.array(vertices, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ObjectError(f"mesh params: 'vertices' must be an (n, 3) list of numbers ({exc})") from None
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise ObjectError(f"mesh params: 'vertices' must have shape (n, 3) with n > 0, got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ObjectError("mesh params: 'vertices' has non-finite entries")
+    try:
+        f_raw = np.array(faces)
+        f = f_raw.astype(np.int64)
+    except (TypeError, ValueError) as exc:
+        raise ObjectError(f"mesh params: 'faces' must be an (m, 3) list of vertex indices ({exc})") from None
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise ObjectError(f"mesh params: 'faces' must have shape (m, 3) with m > 0, got {f.shape}")
+    if f_raw.dtype.kind not in "iu" and not np.array_equal(f_raw, f):
+        raise ObjectError("mesh params: 'faces' must hold integer vertex indices")
+    if f.min() < 0 or f.max() >= len(v):
+        raise ObjectError(f"mesh params: 'faces' index out of range 0..{len(v) - 1}")
+    return trimesh.Trimesh(vertices=v, faces=f, process=False)
+
+
+def _prepare(mesh: trimesh.Trimesh, source: str) -> trimesh.Trimesh:
+    """Merge duplicate vertices (STL stores none shared), drop degenerate faces, orient a
+    closed mesh outward. Raises ObjectError if nothing is left."""
+    if len(mesh.faces) == 0 or len(mesh.vertices) == 0:
+        raise ObjectError(f"mesh {source} has no faces")
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise ObjectError(f"mesh {source} has non-finite vertices")
+    m = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, process=True)
+    m.update_faces(m.nondegenerate_faces())
+    m.update_faces(m.unique_faces())
+    m.remove_unreferenced_vertices()
+    if len(m.faces) == 0:
+        raise ObjectError(f"mesh {source} has only degenerate faces")
+    if m.is_watertight and m.is_winding_consistent and m.volume < 0.0:
+        m.invert()  # inside-out file: pseudo-normal signs need outward faces
+    if not (m.is_watertight and m.is_winding_consistent):
+        log.warning("mesh %s is not closed: signed distance is the side of the nearest face", source)
+    return m
+
+
+class MeshObject(SolidObject):
+    """A triangle mesh given by a file (OBJ, STL, PLY, GLB, ... via trimesh) or arrays.
+
+    params: {path} or {vertices: (n, 3) metres, faces: (m, 3) vertex indices}. Vertices are
+    in the object's local frame. Raises ObjectError for a missing, unreadable or empty file,
+    bad arrays, or a mesh with only degenerate faces.
+    """
+
+    shape = "mesh"
+
+    def __init__(self, mesh: trimesh.Trimesh, pose: Any = None, *, params: dict[str, Any] | None = None,
+                 source: str = "<arrays>"):
+        super().__init__(pose)
+        self._mesh = _prepare(mesh, source)
+        self._params = params if params is not None else {
+            "vertices": np.asarray(mesh.vertices).tolist(), "faces": np.asarray(mesh.faces).tolist()}
+        self._proximity = TriangleProximity(self._mesh)
+        self._bounds = np.array(self._mesh.bounds, dtype=np.float64)
+        self._radius = float(np.linalg.norm(self._mesh.vertices - 0.5 * (self._bounds[0] + self._bounds[1]), axis=1).max())
+        self._obb: tuple[np.ndarray, np.ndarray] | None = None
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> MeshObject:
+        if isinstance(params, Mapping) and "path" in params:
+            check_keys(params, cls.shape, {"path"})
+            mesh = _load_mesh_file(params["path"])
+            return cls(mesh, pose, params={"path": str(params["path"])}, source=str(params["path"]))
+        check_keys(params, cls.shape, {"vertices", "faces"})
+        mesh = _mesh_from_arrays(params["vertices"], params["faces"])
+        return cls(mesh, pose, params={"vertices": mesh.vertices.tolist(), "faces": mesh.faces.tolist()})
+
+    def to_params(self) -> dict[str, Any]:
+        return dict(self._params)
+
+    @property
+    def is_closed(self) -> bool:
+        """True when the mesh is watertight and consistently wound: signs are inside/outside."""
+        return bool(self._mesh.is_watertight and self._mesh.is_winding_consistent)
+
+    @property
+    def face_count(self) -> int:
+        return len(self._mesh.faces)
+
+    @property
+    def bounding_radius(self) -> float:
+        return self._radius
+
+    def _local_bounds(self) -> np.ndarray:
+        return self._bounds.copy()
+
+    def _local_mesh(self) -> trimesh.Trimesh:
+        return self._mesh
+
+    def _query_local(self, q):
+        d, c, n, t = self._proximity.query(q)
+        return d, c, n, {"face": t}
+
+    def oriented_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Minimum-volume-ish oriented bounding box: (box→world 4×4, extents (3,) metres).
+        Computed once (trimesh.bounds.oriented_bounds) and re-posed on each call."""
+        if self._obb is None:
+            to_origin, extents = trimesh.bounds.oriented_bounds(self._mesh)
+            self._obb = (np.linalg.inv(to_origin), np.asarray(extents, dtype=np.float64))
+        return self._pose @ self._obb[0], self._obb[1].copy()
