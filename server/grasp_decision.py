@@ -177,28 +177,30 @@ def decide_primitive(shape: str, params: dict, m: HandMeasures, part: str | None
 
 
 def bounding_primitive(obj) -> tuple[str, dict, np.ndarray]:
-    """The tightest of a mesh's bounding box, sphere and cylinder: (shape, params, local
-    pose (4, 4) of that volume in the mesh's frame)."""
-    to_box, ext = obj.oriented_bounds()
+    """The tightest of a mesh's oriented bounding box, bounding sphere and bounding
+    cylinder (around the box's longest axis): (shape, params, pose (4, 4) of that volume
+    in the mesh's local frame)."""
+    world_box, ext = obj.oriented_bounds()
+    to_box = np.linalg.inv(obj.pose) @ world_box
     ext = np.asarray(ext, float)
-    r_sphere = obj.bounding_radius
+    vertices = np.asarray(obj.local_mesh().vertices)
+    centre = to_box[:3, 3]
+    r_sphere = float(np.linalg.norm(vertices - centre, axis=1).max())
     order = np.argsort(ext)
-    # cylinder along the box's longest axis, around the other two
-    r_cyl = 0.5 * math.hypot(ext[order[0]], ext[order[1]])
+    axis = to_box[:3, order[2]]
+    rel = vertices - centre
+    r_cyl = float(np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1).max())
     volumes = {"box": float(np.prod(ext)), "sphere": 4 / 3 * math.pi * r_sphere**3,
                "cylinder": math.pi * r_cyl**2 * ext[order[2]]}
     best = min(volumes, key=volumes.get)
     if best == "box":
         return "box", {"extents": ext.tolist()}, to_box
+    pose = np.eye(4)
+    pose[:3, 3] = centre
     if best == "sphere":
-        pose = np.eye(4)
-        pose[:3, 3] = obj.local_center if hasattr(obj, "local_center") else to_box[:3, 3]
         return "sphere", {"radius": r_sphere}, pose
-    pose = to_box.copy()
-    axes = to_box[:3, :3]
-    z = axes[:, order[2]]
-    x = axes[:, order[0]]
-    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    x = to_box[:3, order[0]]
+    pose[:3, :3] = np.column_stack([x, np.cross(axis, x), axis])
     return "cylinder", {"radius": r_cyl, "height": float(ext[order[2]])}, pose
 
 
