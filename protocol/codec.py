@@ -1,0 +1,156 @@
+"""Bytes <-> messages for the PUB/SUB channels: ``[topic, payload]`` multipart frames.
+
+Limits are applied before any parsing: a frame over ``max_size`` bytes is rejected
+unread, and msgpack is told that no str/bin/array/map/ext can be longer than the
+payload itself, so a 6-byte message cannot declare a 4-GiB array and make the
+unpacker allocate it (a decompression bomb). Nesting is bounded by msgpack's own
+stack (1024) and, inside free-form values, by :data:`protocol.fields.MAX_DEPTH`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import msgpack
+
+from protocol.errors import DecodeError, MessageTooLarge, ValidationError
+from protocol.messages import Hand, Message, check_version
+
+__all__ = ["DEFAULT_MAX_SIZE", "MAX_TOPIC_LEN", "encode", "decode", "unpack_map", "pack_map",
+           "stream_unpacker"]
+
+#: Default largest payload frame accepted by a reader, in bytes (1 MiB).
+DEFAULT_MAX_SIZE = 1 << 20
+#: Largest topic frame, in bytes.
+MAX_TOPIC_LEN = 256
+
+_DECODERS: dict[str, type[Message]] = {
+    Hand.TYPE: Hand,
+}
+
+
+def _register(cls: type[Message]) -> None:
+    _DECODERS[cls.TYPE] = cls
+
+
+def pack_map(data: dict[str, Any]) -> bytes:
+    """msgpack bytes of a wire map (bin type for bytes, str type for str)."""
+    return msgpack.packb(data, use_bin_type=True)
+
+
+def _frame_bytes(frame: Any, what: str) -> bytes | memoryview:
+    if isinstance(frame, bytes):
+        return frame
+    try:
+        return memoryview(frame)  # bytearray, memoryview, zmq.Frame (buffer protocol)
+    except TypeError:
+        raise DecodeError(f"{what} frame is not bytes ({type(frame).__name__})",
+                          reason="bad_frame") from None
+
+
+def _nbytes(buf: bytes | memoryview) -> int:
+    return len(buf) if isinstance(buf, bytes) else buf.nbytes
+
+
+def unpack_map(payload: Any, max_size: int = DEFAULT_MAX_SIZE) -> dict[str, Any]:
+    """Parse one msgpack map from a payload frame, with size and msgpack limits.
+
+    Raises MessageTooLarge (over ``max_size``, nothing parsed) or DecodeError (not
+    msgpack, trailing bytes, limits exceeded, not a map).
+    """
+    buf = _frame_bytes(payload, "payload")
+    n = _nbytes(buf)
+    if n > max_size:
+        raise MessageTooLarge(f"payload of {n} bytes exceeds the limit of {max_size}")
+    try:
+        data = msgpack.unpackb(
+            buf,
+            raw=False,
+            strict_map_key=True,
+            # Every element takes at least one byte (a map entry two), so no container
+            # or string may claim more than the payload holds.
+            max_str_len=n,
+            max_bin_len=n,
+            max_array_len=n,
+            max_map_len=n // 2,
+            max_ext_len=n,
+        )
+    except Exception as exc:  # noqa: BLE001 - any unpacker failure means "not msgpack"
+        # unpackb is pure; whatever it raises (ValueError, ExtraData, StackError,
+        # UnicodeDecodeError, TypeError for odd keys, ...) means the bytes are not a
+        # message. Recorded as DecodeError so callers catch exactly one family.
+        raise DecodeError(f"not a msgpack message: {type(exc).__name__}: {exc}"[:200]) from None
+    if type(data) is not dict:
+        raise DecodeError(f"payload is a msgpack {type(data).__name__}, not a map",
+                          reason="not_a_map")
+    return data
+
+
+def stream_unpacker(max_size: int = DEFAULT_MAX_SIZE) -> msgpack.Unpacker:
+    """A msgpack Unpacker for a stream of wire maps (e.g. a recording file), with the
+    same limits: ``max_buffer_size`` and every ``max_*_len`` bounded by ``max_size``.
+    Feed it bytes and pass each object it yields to :func:`decode_map`."""
+    return msgpack.Unpacker(
+        raw=False,
+        strict_map_key=True,
+        max_buffer_size=max_size,
+        max_str_len=max_size,
+        max_bin_len=max_size,
+        max_array_len=max_size,
+        max_map_len=max_size // 2,
+        max_ext_len=max_size,
+    )
+
+
+def encode(msg: Message) -> list[bytes]:
+    """``[topic, payload]`` frames of a published message (Hand, Model, Posture, Scene,
+    Event). The topic is ASCII; the payload a msgpack map with ``v`` and ``type``."""
+    if not isinstance(msg, Message):
+        raise TypeError(f"not a protocol message: {type(msg).__name__}")
+    return [msg.topic.encode("ascii"), pack_map(msg.to_wire())]
+
+
+def decode_map(data: Any) -> Message:
+    """Build a message from an already unpacked wire map (checks ``v`` and ``type``)."""
+    if type(data) is not dict:
+        raise DecodeError(f"payload is a {type(data).__name__}, not a map", reason="not_a_map")
+    check_version(data)
+    typ = data.get("type")
+    if type(typ) is not str:
+        raise ValidationError("required key missing or not a str", field="type",
+                              reason="missing_key" if typ is None else "wrong_type")
+    cls = _DECODERS.get(typ)
+    if cls is None:
+        raise ValidationError(f"unknown message type {typ[:40]!r}", reason="unknown_type",
+                              field="type")
+    return cls.from_wire(data)
+
+
+def decode(frames: Sequence[Any], *, max_size: int = DEFAULT_MAX_SIZE) -> Message:
+    """Decode ``[topic, payload]`` frames into a validated message.
+
+    ``frames`` items may be bytes, bytearray, memoryview or any buffer (zmq.Frame).
+    Raises a :class:`~protocol.errors.ProtocolError` subclass for anything else than a
+    valid message, including a topic that does not match the content
+    (``reason="topic_mismatch"``); never another exception for any input.
+    """
+    try:
+        n_frames = len(frames)
+    except TypeError:
+        raise DecodeError("frames must be a sequence", reason="bad_frame") from None
+    if n_frames != 2:
+        raise DecodeError(f"expected 2 frames (topic, payload), got {n_frames}",
+                          reason="bad_frame")
+    topic_buf = _frame_bytes(frames[0], "topic")
+    if _nbytes(topic_buf) > MAX_TOPIC_LEN:
+        raise MessageTooLarge(f"topic longer than {MAX_TOPIC_LEN} bytes")
+    try:
+        topic = bytes(topic_buf).decode("ascii")
+    except UnicodeDecodeError:
+        raise DecodeError("topic is not ASCII", reason="bad_topic") from None
+    msg = decode_map(unpack_map(frames[1], max_size))
+    if msg.topic != topic:
+        raise ValidationError(f"topic {topic[:80]!r} does not match the content "
+                              f"({msg.topic[:80]!r})", reason="topic_mismatch", field="topic")
+    return msg
