@@ -30,6 +30,7 @@ __all__ = [
     "check_float",
     "check_str_list",
     "check_int_list",
+    "all_finite",
     "float_array",
     "flag_array",
     "f4_bytes",
@@ -142,25 +143,33 @@ def check_int_list(value: Any, field: str, lo: int, hi: int) -> tuple[int, ...]:
     return tuple(check_int(item, f"{field}[{i}]", lo, hi) for i, item in enumerate(value))
 
 
-def _all_finite(arr: np.ndarray) -> bool:
-    # One ufunc pass and a reduction; cheaper than Python-level checks per element.
+def all_finite(arr: np.ndarray) -> bool:
+    """True when every element of a float array is finite.
+
+    (A dot product with zeros would be three times faster on 16 values, but Inf * 0
+    raises numpy's "invalid value" warning, which ``-W error`` turns into an
+    exception; ``isfinite`` never warns.)
+    """
     return bool(np.isfinite(arr).all())
 
 
 def float_array(value: Any, shape: tuple[int | None, ...], field: str) -> np.ndarray:
     """Normalise ``value`` to a read-only C-contiguous float32 array of ``shape``.
 
-    ``shape`` may hold one ``None`` (the first axis), meaning "any length". Accepted:
-    a numpy array of a real dtype, ``bytes``-like little-endian f4 whose length is a
-    multiple of the row size, or a (nested) list/tuple of ints and floats. Rejected
-    with ValidationError: wrong length or shape, bools, strings, non-finite values
-    (including values finite in float64 that overflow float32).
+    ``shape`` may hold ``None`` as its first axis, meaning "any number of rows".
+    Accepted: ``bytes``-like little-endian f4 whose length fits the shape (the wire
+    form; the result shares the immutable ``bytes``), a numpy array of a real dtype
+    (copied unless already read-only float32), or a (nested) list/tuple of ints and
+    floats. Rejected with ValidationError: wrong length or shape, bools, strings,
+    non-finite values (including float64 values that overflow float32).
     """
     row = 1
     for n in shape[1:]:
         row *= n  # type: ignore[operator]
     if isinstance(value, bytes | bytearray | memoryview):
-        nbytes = memoryview(value).nbytes
+        if type(value) is not bytes:
+            value = bytes(value)  # own an immutable copy
+        nbytes = len(value)
         if shape[0] is None:
             if nbytes % (4 * row):
                 raise ValidationError(f"f4 bin of {nbytes} bytes is not a whole number of "
@@ -171,9 +180,14 @@ def float_array(value: Any, shape: tuple[int | None, ...], field: str) -> np.nda
             if nbytes != 4 * row * shape[0]:
                 raise ValidationError(f"expected an f4 bin of {4 * row * shape[0]} bytes, "
                                       f"got {nbytes}", reason="bad_shape", field=field)
-        arr = np.frombuffer(bytes(value) if not isinstance(value, bytes) else value, _F4)
-        arr = arr.reshape(full)  # type: ignore[arg-type]
-    elif isinstance(value, np.ndarray):
+        arr = np.frombuffer(value, _F4)  # read-only: backed by bytes
+        if len(full) > 1:
+            arr = arr.reshape(full)  # type: ignore[arg-type]
+        if not all_finite(arr):
+            raise ValidationError("non-finite number (NaN or Inf)", reason="non_finite",
+                                  field=field)
+        return arr
+    if isinstance(value, np.ndarray):
         if value.dtype.kind not in "fiu":
             raise ValidationError(f"expected a real-valued array, got dtype {value.dtype}",
                                   reason="wrong_type", field=field)
@@ -188,13 +202,25 @@ def float_array(value: Any, shape: tuple[int | None, ...], field: str) -> np.nda
     if arr.dtype != np.float32 or not arr.flags.c_contiguous:
         with np.errstate(over="ignore", invalid="ignore"):
             arr = np.ascontiguousarray(arr, dtype=np.float32)
-    elif arr.flags.writeable:
-        arr = arr.copy()  # never freeze the caller's own buffer
-    if not _all_finite(arr):
+    elif not _is_frozen(arr):
+        arr = arr.copy()  # never freeze, or keep a view of, the caller's own buffer
+    if not all_finite(arr):
         raise ValidationError("non-finite number (NaN or Inf, or beyond float32 range)",
                               reason="non_finite", field=field)
     arr.flags.writeable = False
     return arr
+
+
+def _is_frozen(arr: np.ndarray) -> bool:
+    # Shared without a copy only when nobody can write the memory: every array in the
+    # view chain read-only and the memory owned by an array or by immutable bytes (an
+    # earlier message's field, or a decoded bin).
+    base: Any = arr
+    while isinstance(base, np.ndarray):
+        if base.flags.writeable:
+            return False
+        base = base.base
+    return base is None or type(base) is bytes
 
 
 def _check_shape(got: tuple[int, ...], want: tuple[int | None, ...], field: str) -> None:

@@ -64,6 +64,12 @@ def require(data: Mapping[str, Any], key: str, prefix: str = "") -> Any:
     return value
 
 
+def missing_key(exc: KeyError, prefix: str = "") -> ValidationError:
+    """The ValidationError for a ``KeyError`` raised by ``data[key]``."""
+    return ValidationError("required key missing", reason="missing_key",
+                           field=prefix + str(exc.args[0]))
+
+
 def check_version(data: Mapping[str, Any]) -> None:
     """``v`` must be the integer 1: another int is UnsupportedVersion, anything else
     (missing, str, bool, float) is a ValidationError."""
@@ -170,12 +176,8 @@ class Hand(Message):
 
     @classmethod
     def from_wire(cls, data: Mapping[str, Any]) -> Hand:
-        return cls(
-            glove=require(data, "glove"),
-            session=require(data, "session"),
-            seq=require(data, "seq"),
-            t_capture_ns=require(data, "t_capture_ns"),
-            t_send_ns=require(data, "t_send_ns"),
-            tracked=require(data, "tracked"),
-            values=require(data, "values"),
-        )
+        try:  # one try block, not seven lookups-and-compares: this is the hot path
+            return cls(data["glove"], data["session"], data["seq"], data["t_capture_ns"],
+                       data["t_send_ns"], data["tracked"], data["values"])
+        except KeyError as exc:
+            raise missing_key(exc) from None
