@@ -5,6 +5,12 @@ Published messages (PUB/SUB) are ``[topic, payload]`` frames::
     frames = protocol.encode(protocol.Hand(...))   # [b"hand/right", b"\\x89..."]
     msg = protocol.decode(frames)                    # -> Hand, or raises ProtocolError
 
+Commands (ROUTER/REQ) are one payload frame each::
+
+    payload = protocol.encode_request(protocol.Request(1, "ping"))
+    request = protocol.decode_request(payload)
+    payload = protocol.encode_reply(protocol.Reply.success(request.id, {"pong": True}))
+
 Every failure is a :class:`ProtocolError` with a machine ``code`` for error replies.
 See docs/protocol.md for every type, field, encoding and limit.
 """
@@ -19,6 +25,15 @@ from protocol.codec import (
     encode,
     stream_unpacker,
 )
+from protocol.commands import (
+    ErrorInfo,
+    Reply,
+    Request,
+    decode_reply,
+    decode_request,
+    encode_reply,
+    encode_request,
+)
 from protocol.errors import (
     DecodeError,
     MessageTooLarge,
@@ -27,7 +42,20 @@ from protocol.errors import (
     ValidationError,
 )
 from protocol.fields import MAX_DEPTH, MAX_NAME_LEN, FrozenMap
-from protocol.messages import HAND_VALUES, VERSION, Hand, Message
+from protocol.messages import (
+    HAND_SIDES,
+    HAND_VALUES,
+    VERSION,
+    Event,
+    Hand,
+    HandState,
+    Message,
+    Model,
+    Posture,
+    Scene,
+    SceneObject,
+    SourceFrame,
+)
 
 __all__ = [
     "VERSION",
@@ -43,9 +71,24 @@ __all__ = [
     "MessageTooLarge",
     "FrozenMap",
     "Message",
+    "HAND_SIDES",
     "Hand",
+    "Model",
+    "Posture",
+    "HandState",
+    "SourceFrame",
+    "Scene",
+    "SceneObject",
+    "Event",
+    "Request",
+    "Reply",
+    "ErrorInfo",
     "encode",
     "decode",
     "decode_map",
     "stream_unpacker",
+    "encode_request",
+    "decode_request",
+    "encode_reply",
+    "decode_reply",
 ]

@@ -15,7 +15,7 @@ from typing import Any
 import msgpack
 
 from protocol.errors import DecodeError, MessageTooLarge, ValidationError
-from protocol.messages import Hand, Message, check_version
+from protocol.messages import Event, Hand, Message, Model, Posture, Scene, check_version
 
 __all__ = ["DEFAULT_MAX_SIZE", "MAX_TOPIC_LEN", "encode", "decode", "unpack_map", "pack_map",
            "stream_unpacker"]
@@ -25,13 +25,7 @@ DEFAULT_MAX_SIZE = 1 << 20
 #: Largest topic frame, in bytes.
 MAX_TOPIC_LEN = 256
 
-_DECODERS: dict[str, type[Message]] = {
-    Hand.TYPE: Hand,
-}
-
-
-def _register(cls: type[Message]) -> None:
-    _DECODERS[cls.TYPE] = cls
+_DECODERS: dict[str, type[Message]] = {cls.TYPE: cls for cls in (Hand, Model, Posture, Scene, Event)}
 
 
 def pack_map(data: dict[str, Any]) -> bytes:
@@ -103,10 +97,13 @@ def stream_unpacker(max_size: int = DEFAULT_MAX_SIZE) -> msgpack.Unpacker:
     )
 
 
+_TOPICAL = frozenset(_DECODERS.values())
+
+
 def encode(msg: Message) -> list[bytes]:
     """``[topic, payload]`` frames of a published message (Hand, Model, Posture, Scene,
     Event). The topic is ASCII; the payload a msgpack map with ``v`` and ``type``."""
-    if not isinstance(msg, Message):
+    if type(msg) not in _TOPICAL:
         raise TypeError(f"not a protocol message: {type(msg).__name__}")
     return [msg.topic.encode("ascii"), pack_map(msg.to_wire())]
 
