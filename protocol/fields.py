@@ -340,7 +340,7 @@ def freeze(value: Any, field: str, *, depth_limit: int = MAX_DEPTH) -> Any:
                 stack.append((v, depth + 1, f"{path}.{k}", out, k))
             pending.append((out, parent, slot))
             continue
-        elif isinstance(item, list | tuple):
+        elif t is list or t is tuple:  # exact: msgpack's ExtType is a namedtuple
             if depth >= depth_limit:
                 raise ValidationError(f"nested deeper than {depth_limit} levels",
                                       reason="too_deep", field=path)
