@@ -134,19 +134,21 @@ def decode(frames: Sequence[Any], *, max_size: int = DEFAULT_MAX_SIZE) -> Messag
     """
     try:
         n_frames = len(frames)
-    except TypeError:
-        raise DecodeError("frames must be a sequence", reason="bad_frame") from None
+        if n_frames == 2:
+            topic_frame, payload_frame = frames
+    except Exception:  # noqa: BLE001 - not a sized, two-item iterable of frames
+        raise DecodeError("frames must be a sequence of two buffers", reason="bad_frame") from None
     if n_frames != 2:
         raise DecodeError(f"expected 2 frames (topic, payload), got {n_frames}",
                           reason="bad_frame")
-    topic_buf = _frame_bytes(frames[0], "topic")
+    topic_buf = _frame_bytes(topic_frame, "topic")
     if _nbytes(topic_buf) > MAX_TOPIC_LEN:
         raise MessageTooLarge(f"topic longer than {MAX_TOPIC_LEN} bytes")
     try:
         topic = bytes(topic_buf).decode("ascii")
     except UnicodeDecodeError:
         raise DecodeError("topic is not ASCII", reason="bad_topic") from None
-    msg = decode_map(unpack_map(frames[1], max_size))
+    msg = decode_map(unpack_map(payload_frame, max_size))
     if msg.topic != topic:
         raise ValidationError(f"topic {topic[:80]!r} does not match the content "
                               f"({msg.topic[:80]!r})", reason="topic_mismatch", field="topic")

@@ -325,7 +325,11 @@ def freeze(value: Any, field: str, *, depth_limit: int = MAX_DEPTH) -> Any:
         if t is float:
             if not math.isfinite(item):
                 raise ValidationError(f"non-finite number {item}", reason="non_finite", field=path)
-        elif item is None or t is bool or t is int or t is str or t is bytes:
+        elif t is int:
+            if item < INT64_MIN or item > UINT64_MAX:
+                raise ValidationError("integer outside msgpack's 64-bit range",
+                                      reason="out_of_range", field=path)
+        elif item is None or t is bool or t is str or t is bytes:
             pass
         elif isinstance(item, Mapping):
             if depth >= depth_limit:

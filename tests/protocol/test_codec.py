@@ -16,7 +16,8 @@ HAND_FRAMES = protocol.encode(samples.hand())
 
 @pytest.mark.parametrize("frames", [[], [b"hand/right"], HAND_FRAMES + [b""], None, 5,
                                     [b"hand/right", 7], [3, HAND_FRAMES[1]],
-                                    ["hand/right", HAND_FRAMES[1]]])
+                                    ["hand/right", HAND_FRAMES[1]], {"a": 1, "b": 2},
+                                    iter(HAND_FRAMES), b"ab"])
 def test_malformed_frame_lists(frames):
     with pytest.raises(protocol.DecodeError):
         protocol.decode(frames)

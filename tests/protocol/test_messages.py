@@ -222,6 +222,13 @@ def test_event_details_too_deep():
     assert info.value.reason == "too_deep"
 
 
+def test_free_form_ints_must_fit_msgpack():
+    with pytest.raises(protocol.ValidationError) as info:
+        protocol.Event("x", 1, {"big": 2**64})
+    assert info.value.reason == "out_of_range"
+    assert protocol.Event("x", 1, {"a": 2**64 - 1, "b": -(2**63)}).details["a"] == 2**64 - 1
+
+
 def test_numpy_values_in_free_form_maps_become_python():
     e = protocol.Event("x", 1, {"a": np.arange(3), "b": np.float32(0.5), "c": np.bool_(True)})
     assert e.details == {"a": (0, 1, 2), "b": 0.5, "c": True}
