@@ -213,6 +213,12 @@ class Emulator:
             self.dropped += 1  # a truncated report, exactly what a real overflow gives
         return True
 
+    def inject(self, data: bytes) -> None:
+        """Write raw bytes now, between two reports (noise, another baud rate…)."""
+        with self._lock:
+            if self._master >= 0:
+                self._write(data)
+
     def send_report(self) -> None:
         """Write report k (the next frame) now and record it."""
         k = self._k

@@ -88,6 +88,7 @@ class Packetizer:
         self.reports = 0
         self.bytes_in = 0
         self._rejected_bytes = 0
+        self.ignored_bytes = 0  # legitimate non-report traffic (text comments, blank lines)
 
     @property
     def buffered(self) -> int:
@@ -136,6 +137,8 @@ class Packetizer:
             elif reason is not None:
                 self.rejects[reason] += consumed if reason == "garbage_bytes" else 1
                 self._rejected_bytes += consumed
+            else:
+                self.ignored_bytes += consumed
             del buf[:consumed]
             self._base += consumed
             while self._stamps and self._stamps[0][0] <= self._base:
@@ -382,12 +385,12 @@ class TextPacketizer(Packetizer):
         j = buf.find(b"\n", 0, self.max_line + 1)
         if j < 0:
             if len(buf) > self.max_line:
-                self._synced = False  # we are now inside a line: drop up to its end
-                return (len(buf), "too_long", None)
+                self._synced = False  # still inside that line: drop the rest up to its end
+                return (self.max_line, "too_long", None)
             return _NEED
         if not self._synced:
             self._synced = True
-            return (j + 1, "partial_line", None)
+            return (j + 1, "partial_line" if j else None, None)
         line = bytes(buf[:j]).strip()
         if not line:
             return (j + 1, None, None)  # blank lines are legitimate traffic, not rejects

@@ -1,0 +1,266 @@
+"""The publishing loop: drivers → calibration → ``hand/<name>`` frames on a PUB socket.
+
+The glove is read in the calling thread, which alone owns the socket (ZeroMQ sockets
+are not thread-safe); a tracker, when given, is read in a second thread that only
+keeps its newest palm sample. Each glove reading becomes one frame, so frames go out
+at the device's rate, with ``seq`` +1 per frame within a session (a new random
+``session`` per daemon start), ``t_capture_ns`` from the driver and ``t_send_ns``
+taken just before the send.
+
+Robustness:
+
+- A device that cannot be opened or goes away (unplugged, pty closed, read error) is
+  logged and retried with backoff (0.1 s doubling to 2 s); nothing is published
+  meanwhile, and the session and ``seq`` continue when it returns.
+- A tracker sample older than ``tracker_stale_s`` is never used: the frame then
+  carries the calibration's fixed pose with ``tracked = False``.
+- Rejected device bytes are counted by the packetizers and logged as rate-limited
+  warnings (at most one per ``warn_interval_s`` per device).
+- The PUB socket has a small send high-water mark, so a lagging subscriber never
+  causes an unbounded queue (docs/glove_daemon.md: subscribers drain to the newest).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+import threading
+import time
+import uuid
+from collections import Counter
+from collections.abc import Callable
+from typing import Any, BinaryIO
+from urllib.parse import urlsplit
+
+import numpy as np
+
+from glove_daemon.calibration import Calibration, PalmSample
+from glove_daemon.drivers import Driver, Reading
+from glove_daemon.errors import DeviceUnavailable, GloveDaemonError
+
+__all__ = ["GloveDaemon", "DeviceSupervisor", "RateLimitedWarning", "check_bind", "make_publisher",
+           "DEFAULT_BIND", "DEFAULT_SNDHWM"]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_BIND = "tcp://127.0.0.1:7301"
+#: Frames queued per subscriber before ZeroMQ drops new ones (about 0.1 s at 60 Hz).
+DEFAULT_SNDHWM = 8
+
+
+class RateLimitedWarning:
+    """Log a warning at most once per ``interval_s`` per key; counts what it held back."""
+
+    def __init__(self, logger: logging.Logger, interval_s: float = 5.0) -> None:
+        self.logger = logger
+        self.interval_s = interval_s
+        self._last: dict[str, float] = {}
+
+    def ready(self, key: str) -> bool:
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self.interval_s:
+            self._last[key] = now
+            return True
+        return False
+
+
+class DeviceSupervisor:
+    """Keeps one driver connected and hands its readings to ``on_reading``.
+
+    ``run()`` returns when ``stop`` is set or a finite driver (replay) is finished.
+    Opening failures and disconnections are logged and retried with backoff;
+    ``connected`` tells whether the device is open right now.
+    """
+
+    def __init__(self, driver: Driver, role: str, stop: threading.Event,
+                 on_reading: Callable[[Reading], None], warn_interval_s: float = 5.0,
+                 backoff: tuple[float, float] = (0.1, 2.0)) -> None:
+        self.driver = driver
+        self.role = role
+        self.stop = stop
+        self.on_reading = on_reading
+        self.connected = False
+        self.connections = 0
+        self.disconnections = 0
+        self._warn = RateLimitedWarning(log, warn_interval_s)
+        self._backoff = backoff
+        self._reported: Counter[str] = Counter()
+
+    def run(self) -> None:
+        delay = self._backoff[0]
+        name = self.driver.describe()
+        while not self.stop.is_set() and not self.driver.finished:
+            try:
+                self.driver.open()
+            except DeviceUnavailable as exc:
+                if self._warn.ready("open"):
+                    log.warning("%s %s unavailable (%s); retrying every %.1f s at most",
+                                self.role, name, exc, self._backoff[1])
+                self.stop.wait(delay)
+                delay = min(delay * 2, self._backoff[1])
+                continue
+            delay = self._backoff[0]
+            self.connected = True
+            self.connections += 1
+            log.info("%s %s connected", self.role, name)
+            try:
+                while not self.stop.is_set() and not self.driver.finished:
+                    for reading in self.driver.read():
+                        self.on_reading(reading)
+                    self._report_rejects(name)
+            except DeviceUnavailable as exc:
+                self.disconnections += 1
+                log.warning("%s %s lost (%s); publishing nothing from it until it returns", self.role, name, exc)
+            finally:
+                self.connected = False
+                self.driver.close()
+        self._report_rejects(name, force=True)
+
+    def _report_rejects(self, name: str, force: bool = False) -> None:
+        rejects = self.driver.rejects
+        if rejects == self._reported:
+            return
+        if force or self._warn.ready("rejects"):
+            new = rejects - self._reported
+            log.warning("%s %s: rejected input since last report: %s (total %d)", self.role, name,
+                        ", ".join(f"{k}={v}" for k, v in sorted(new.items())), sum(rejects.values()))
+            self._reported = Counter(rejects)
+
+
+class GloveDaemon:
+    """Turns readings into published hand frames.
+
+    Args:
+        glove: the glove driver (any glove scheme, sim or replay).
+        tracker: a driver giving palm values, or None.
+        calibration: raw → frame mapping (ignored for replay frames, already calibrated).
+        name: glove name, topic ``hand/<name>``.
+        send: called with the ``[topic, payload]`` frames of each hand frame.
+        record: binary file receiving each published payload (a recording), or None.
+        tracker_stale_s: a tracker sample older than this is not used.
+    """
+
+    def __init__(self, glove: Driver, tracker: Driver | None, calibration: Calibration, name: str,
+                 send: Callable[[list[bytes]], Any], record: BinaryIO | None = None,
+                 tracker_stale_s: float = 0.25, warn_interval_s: float = 5.0) -> None:
+        import protocol
+
+        self._protocol = protocol
+        self.glove = glove
+        self.tracker = tracker
+        self.calibration = calibration
+        self.name = name
+        self.send = send
+        self.record = record
+        self.tracker_stale_s = tracker_stale_s
+        self.warn_interval_s = warn_interval_s
+        self.session = uuid.uuid4().hex
+        self.seq = 0
+        self.stats: Counter[str] = Counter()
+        self._palm: tuple[PalmSample, float] | None = None  # newest tracker sample, monotonic time
+        self.stop = threading.Event()
+        protocol.Hand(glove=name, session=self.session, seq=0, t_capture_ns=0, t_send_ns=0,
+                      tracked=False, values=np.zeros(16, dtype=np.float32))  # validates the name now
+
+    def _on_tracker(self, reading: Reading) -> None:
+        if reading.palm is not None:
+            self._palm = (reading.palm, time.monotonic())
+
+    def _palm_for(self, reading: Reading) -> PalmSample | None:
+        if self.tracker is not None:
+            latest = self._palm
+            if latest is not None and time.monotonic() - latest[1] <= self.tracker_stale_s:
+                return latest[0]
+            self.stats["frames_untracked_stale"] += 1
+            return None
+        return reading.palm
+
+    def publish_reading(self, reading: Reading) -> None:
+        """Calibrate one reading and publish it as the next frame."""
+        if reading.frame is not None:
+            values, tracked = reading.frame, reading.tracked
+        else:
+            values, tracked = self.calibration.frame(reading.channels, self._palm_for(reading))
+        if not np.all(np.isfinite(values)):
+            # Cannot happen with validated reports; kept as a guard so a bad frame is
+            # dropped and counted rather than refused by the protocol at send time.
+            self.stats["frames_non_finite"] += 1
+            return
+        protocol = self._protocol
+        hand = protocol.Hand(glove=self.name, session=self.session, seq=self.seq,
+                             t_capture_ns=reading.t_capture_ns, t_send_ns=time.time_ns(),
+                             tracked=bool(tracked), values=values)
+        frames = protocol.encode(hand)
+        self.send(frames)
+        self.seq += 1
+        self.stats["frames"] += 1
+        if self.record is not None:
+            self.record.write(frames[1])
+            self.record.flush()
+
+    def run(self) -> None:
+        """Publish until ``stop`` is set (or a replay ends). Never raises for device
+        trouble; returns after closing the drivers."""
+        log.info("glove %r session %s", self.name, self.session)
+        tracker_thread = None
+        if self.tracker is not None:
+            tracker_sup = DeviceSupervisor(self.tracker, "tracker", self.stop, self._on_tracker,
+                                           self.warn_interval_s)
+            tracker_thread = threading.Thread(target=tracker_sup.run, name="tracker", daemon=True)
+            tracker_thread.start()
+        self.supervisor = DeviceSupervisor(self.glove, "glove", self.stop, self.publish_reading,
+                                           self.warn_interval_s)
+        try:
+            self.supervisor.run()
+        finally:
+            self.stop.set()
+            if tracker_thread is not None:
+                tracker_thread.join(timeout=2.0)
+        if self.glove.finished:
+            log.info("replay finished after %d frames", self.seq)
+        log.info("published %d frames in session %s; rejects: %s", self.seq, self.session,
+                 dict(self.glove.rejects) or "none")
+
+
+def check_bind(endpoint: str, insecure: bool, keys: str | None = None) -> None:
+    """Refuse to bind a non-loopback address unless ``insecure`` (or, from issue 10,
+    CURVE ``keys``). ``ipc://`` and ``inproc://`` are local. Raises GloveDaemonError."""
+    parts = urlsplit(endpoint)
+    if parts.scheme in ("ipc", "inproc"):
+        return
+    if parts.scheme != "tcp" or not parts.netloc:
+        raise GloveDaemonError(f"bind address {endpoint!r} must look like tcp://127.0.0.1:7301")
+    host = parts.netloc.rsplit(":", 1)[0].strip("[]")
+    if host == "localhost":
+        return
+    try:
+        if ipaddress.ip_address(host).is_loopback:
+            return
+    except ValueError:
+        pass  # '*', an interface name or a host name: not provably loopback
+    if insecure:
+        log.warning("binding %s without authentication (--insecure): anyone who can reach it may subscribe",
+                    endpoint)
+        return
+    # Issue 10 plugs CURVE in here: with keys, configure the socket as a CURVE server
+    # and allow the bind.
+    raise GloveDaemonError(f"refusing to bind {endpoint}: not a loopback address and CURVE keys are not "
+                           "supported yet; pass --insecure to publish unauthenticated frames on the network")
+
+
+def make_publisher(endpoint: str, sndhwm: int = DEFAULT_SNDHWM) -> tuple[Any, Callable[[list[bytes]], Any]]:
+    """A bound PUB socket and its send function. SNDHWM bounds each subscriber's queue
+    (ZeroMQ drops frames for a subscriber whose queue is full, never blocks the
+    daemon); LINGER 0 so shutdown never waits for slow peers."""
+    import zmq
+
+    ctx = zmq.Context.instance()
+    sock = ctx.socket(zmq.PUB)
+    sock.setsockopt(zmq.SNDHWM, sndhwm)
+    sock.setsockopt(zmq.LINGER, 0)
+    try:
+        sock.bind(endpoint)
+    except zmq.ZMQError as exc:
+        sock.close()
+        raise GloveDaemonError(f"cannot bind {endpoint}: {exc}") from None
+    return sock, sock.send_multipart
