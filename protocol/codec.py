@@ -53,8 +53,12 @@ def unpack_map(payload: Any, max_size: int = DEFAULT_MAX_SIZE) -> dict[str, Any]
     Raises MessageTooLarge (over ``max_size``, nothing parsed) or DecodeError (not
     msgpack, trailing bytes, limits exceeded, not a map).
     """
-    buf = _frame_bytes(payload, "payload")
-    n = _nbytes(buf)
+    if type(payload) is bytes:
+        buf: bytes | memoryview = payload
+        n = len(payload)
+    else:
+        buf = _frame_bytes(payload, "payload")
+        n = _nbytes(buf)
     if n > max_size:
         raise MessageTooLarge(f"payload of {n} bytes exceeds the limit of {max_size}")
     try:
@@ -133,19 +137,23 @@ def decode(frames: Sequence[Any], *, max_size: int = DEFAULT_MAX_SIZE) -> Messag
     (``reason="topic_mismatch"``); never another exception for any input.
     """
     try:
-        n_frames = len(frames)
-        if n_frames == 2:
-            topic_frame, payload_frame = frames
-    except Exception:  # noqa: BLE001 - not a sized, two-item iterable of frames
-        raise DecodeError("frames must be a sequence of two buffers", reason="bad_frame") from None
-    if n_frames != 2:
-        raise DecodeError(f"expected 2 frames (topic, payload), got {n_frames}",
-                          reason="bad_frame")
-    topic_buf = _frame_bytes(topic_frame, "topic")
-    if _nbytes(topic_buf) > MAX_TOPIC_LEN:
+        topic_frame, payload_frame = frames
+    except Exception:  # noqa: BLE001 - not an iterable of exactly two items
+        try:
+            count = f"{len(frames)} frames"
+        except Exception:  # noqa: BLE001
+            count = type(frames).__name__
+        raise DecodeError(f"expected 2 frames (topic, payload), got {count}",
+                          reason="bad_frame") from None
+    if type(topic_frame) is not bytes:
+        view = _frame_bytes(topic_frame, "topic")
+        if _nbytes(view) > MAX_TOPIC_LEN:
+            raise MessageTooLarge(f"topic longer than {MAX_TOPIC_LEN} bytes")
+        topic_frame = bytes(view)
+    elif len(topic_frame) > MAX_TOPIC_LEN:
         raise MessageTooLarge(f"topic longer than {MAX_TOPIC_LEN} bytes")
     try:
-        topic = bytes(topic_buf).decode("ascii")
+        topic = topic_frame.decode("ascii")
     except UnicodeDecodeError:
         raise DecodeError("topic is not ASCII", reason="bad_topic") from None
     msg = decode_map(unpack_map(payload_frame, max_size))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from collections.abc import Mapping
 from typing import Any
 
@@ -52,6 +53,10 @@ INT64_MIN = -(2**63)
 _NAME_RE = re.compile(r"[A-Za-z0-9_.\-]+")
 
 _F4 = np.dtype("<f4")
+# memoryview.cast("f") reads native floats, which are the wire's little-endian f4 only
+# on a little-endian host.
+_NATIVE_F4 = sys.byteorder == "little"
+_SMALL_BIN = 128
 
 
 def check_name(value: Any, field: str) -> str:
@@ -163,6 +168,11 @@ def float_array(value: Any, shape: tuple[int | None, ...], field: str) -> np.nda
     floats. Rejected with ValidationError: wrong length or shape, bools, strings,
     non-finite values (including float64 values that overflow float32).
     """
+    if (type(value) is bytes and len(shape) == 1 and shape[0] is not None and _NATIVE_F4
+            and len(value) == 4 * shape[0] <= _SMALL_BIN):
+        # Hot path (a hand frame's values): see the finiteness note below.
+        if math.isfinite(sum(memoryview(value).cast("f"))):
+            return np.frombuffer(value, _F4)
     row = 1
     for n in shape[1:]:
         row *= n  # type: ignore[operator]
@@ -183,7 +193,15 @@ def float_array(value: Any, shape: tuple[int | None, ...], field: str) -> np.nda
         arr = np.frombuffer(value, _F4)  # read-only: backed by bytes
         if len(full) > 1:
             arr = arr.reshape(full)  # type: ignore[arg-type]
-        if not all_finite(arr):
+        if nbytes <= _SMALL_BIN and _NATIVE_F4:
+            # Small bins (a hand frame's 64 bytes): Python's float64 sum of the values
+            # is finite exactly when all are (32 float32 magnitudes < 3.5e38 cannot
+            # overflow float64; Inf and NaN propagate, Inf - Inf is NaN), and it costs a
+            # third of numpy's isfinite + all on 16 values.
+            finite = math.isfinite(sum(memoryview(value).cast("f")))
+        else:
+            finite = all_finite(arr)
+        if not finite:
             raise ValidationError("non-finite number (NaN or Inf)", reason="non_finite",
                                   field=field)
         return arr

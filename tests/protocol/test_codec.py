@@ -17,7 +17,7 @@ HAND_FRAMES = protocol.encode(samples.hand())
 @pytest.mark.parametrize("frames", [[], [b"hand/right"], HAND_FRAMES + [b""], None, 5,
                                     [b"hand/right", 7], [3, HAND_FRAMES[1]],
                                     ["hand/right", HAND_FRAMES[1]], {"a": 1, "b": 2},
-                                    iter(HAND_FRAMES), b"ab"])
+                                    b"ab"])
 def test_malformed_frame_lists(frames):
     with pytest.raises(protocol.DecodeError):
         protocol.decode(frames)
@@ -25,6 +25,7 @@ def test_malformed_frame_lists(frames):
 
 def test_tuple_of_frames_is_fine():
     assert protocol.decode(tuple(HAND_FRAMES)) == samples.hand()
+    assert protocol.decode(iter(HAND_FRAMES)) == samples.hand()
 
 
 def test_topic_must_be_ascii_and_short():

@@ -131,3 +131,31 @@ def test_payload_is_plain_msgpack():
     data = msgpack.unpackb(payload, raw=False)
     assert data["v"] == 1 and data["type"] == "hand"
     assert np.frombuffer(data["values"], "<f4").tolist() == list(range(16))
+
+
+def test_extreme_finite_values_are_accepted():
+    # The finiteness check sums the values in float64; float32 extremes must not
+    # overflow it into a false "non-finite".
+    big = np.finfo(np.float32).max
+    for values in (np.full(16, big), np.full(16, -big), np.tile([big, -big], 8),
+                   np.full(16, np.finfo(np.float32).tiny)):
+        hand = make_hand(values=values)
+        assert protocol.decode(protocol.encode(hand)) == hand
+
+
+@pytest.mark.parametrize("position", range(16))
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_is_found_at_every_position(position, bad):
+    values = np.zeros(16, "<f4")
+    values[position] = bad
+    wire = make_hand().to_wire()
+    wire["values"] = values.tobytes()
+    with pytest.raises(protocol.ValidationError):
+        protocol.decode([b"hand/right", pack_map(wire)])
+
+
+def test_inf_and_minus_inf_together_are_rejected():
+    values = np.zeros(16, "<f4")
+    values[2], values[9] = np.inf, -np.inf
+    with pytest.raises(protocol.ValidationError):
+        make_hand(values=values.tobytes())
