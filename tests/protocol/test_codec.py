@@ -161,3 +161,17 @@ def test_stream_unpacker_buffer_is_bounded():
     # An incomplete 4-KiB bin can never be buffered whole.
     with pytest.raises(msgpack.BufferFull):
         unpacker.feed(b"\xc6" + struct.pack(">I", 4096) + b"\x00" * 2000)
+
+
+def test_protocol_is_sans_io():
+    # The package must import without zmq (sans-I/O): check in a fresh interpreter.
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT, cli_env
+
+    code = ("import sys, protocol; print(sorted(m for m in sys.modules"
+            " if m.split('.')[0] in ('zmq', 'socket', 'serial')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=cli_env(), cwd=ROOT, timeout=60, check=True).stdout
+    assert out.strip() == "[]"
