@@ -36,8 +36,12 @@ class Daemon:
                                      stdout=subprocess.DEVNULL, stderr=self._err, env=cli_env(), cwd=ROOT)
 
     def log(self) -> str:
+        if self._err.closed:
+            return self._final_log
         self._err.seek(0)
         return self._err.read().decode(errors="replace")
+
+    _final_log = ""
 
     def terminate(self, timeout: float = 5.0) -> int:
         if self.proc.poll() is None:
@@ -56,6 +60,7 @@ class Daemon:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
+        self._final_log = self.log()
         self._err.close()
 
 
