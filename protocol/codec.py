@@ -25,7 +25,8 @@ DEFAULT_MAX_SIZE = 1 << 20
 #: Largest topic frame, in bytes.
 MAX_TOPIC_LEN = 256
 
-_DECODERS: dict[str, type[Message]] = {cls.TYPE: cls for cls in (Hand, Model, Posture, Scene, Event)}
+_DECODERS: dict[str, type[Message]] = {
+    cls.TYPE: cls for cls in (Hand, Model, Posture, Scene, Event)}
 
 
 def pack_map(data: dict[str, Any]) -> bytes:

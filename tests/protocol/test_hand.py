@@ -49,7 +49,9 @@ def test_values_are_copied_and_frozen():
                                     b"\x00" * 60, [0.0] * 15])
 def test_wrong_length_is_rejected(values):
     wire = make_hand().to_wire()
-    wire["values"] = values if not isinstance(values, np.ndarray) else values.astype("<f4").tobytes()
+    if isinstance(values, np.ndarray):
+        values = values.astype("<f4").tobytes()
+    wire["values"] = values
     with pytest.raises(protocol.ValidationError) as info:
         protocol.decode([b"hand/right", pack_map(wire)])
     assert info.value.field == "values" and info.value.code == "bad_request"
