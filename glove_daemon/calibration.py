@@ -135,14 +135,23 @@ class Calibration:
         if (not np.allclose(rot @ rot.T, np.eye(3), atol=1e-5)
                 or not np.allclose(self.tracker_to_actor[3], [0, 0, 0, 1])):
             raise CalibrationError("tracker.transform must be a rigid 4x4 transform (rotation + translation)")
+        # Precomputed for the per-frame path (it runs cold, once per report).
         object.__setattr__(self, "_scale", _frozen(90.0 / (self.closed - self.open), (10,)))
+        object.__setattr__(self, "_index", np.array(self.channels, dtype=np.intp))
+        object.__setattr__(self, "_fixed", np.concatenate([self.fixed_position, self.fixed_angles]).astype(np.float32))
 
     _scale: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+    _index: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+    _fixed: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
 
     def flexion(self, raw: np.ndarray) -> np.ndarray:
         """(10,) degrees in [0, 90] from a reading's raw channels (n,)."""
-        picked = np.asarray(raw, dtype=np.float64)[list(self.channels)]
-        return np.clip((picked - self.open) * self._scale, 0.0, 90.0)
+        x = np.asarray(raw, dtype=np.float64).take(self._index)
+        x -= self.open
+        x *= self._scale
+        np.minimum(x, 90.0, out=x)
+        np.maximum(x, 0.0, out=x)
+        return x
 
     def palm(self, sample: PalmSample) -> np.ndarray:
         """(6,) x, y, z (metres, actor frame) and azimuth, elevation, roll (degrees)."""
@@ -157,8 +166,7 @@ class Calibration:
         out = np.empty(16, dtype=np.float32)
         out[:10] = self.flexion(raw)
         if palm is None:
-            out[10:13] = self.fixed_position
-            out[13:16] = self.fixed_angles
+            out[10:] = self._fixed
             return out, False
         out[10:] = self.palm(palm)
         return out, True

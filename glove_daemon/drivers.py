@@ -17,6 +17,8 @@ Bad bytes are never exceptions here: the packetizer counts them (``rejects``).
 from __future__ import annotations
 
 import logging
+import os
+import select
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -146,13 +148,16 @@ class SerialDriver(Driver):
             raise DeviceUnavailable(f"{self.spec.path} is not open")
         try:
             self._before_read(ser)
-            data = ser.read(max(1, ser.in_waiting))
+            fd = getattr(ser, "fd", None)
+            if isinstance(fd, int) and fd >= 0:
+                data = self._read_fd(fd)
+            else:  # a pyserial URL handler (socket://, rfc2217://, loop://): its own read
+                data = ser.read(max(1, ser.in_waiting))
+                if data and ser.in_waiting:
+                    data += ser.read(ser.in_waiting)
             t_ns = time.time_ns()
             if not data:
                 return []
-            more = ser.in_waiting
-            if more:
-                data += ser.read(more)
             reports = self.packetizer.feed(data, t_ns)
             if self._flush_when_idle and ser.in_waiting == 0:
                 reports += self.packetizer.flush()
@@ -165,6 +170,27 @@ class SerialDriver(Driver):
             else:
                 log.info("%s: info packet %s", self.spec.path, list(report.values))
         return out
+
+    def _read_fd(self, fd: int) -> bytes:
+        """Everything waiting on a posix port, waiting ≤ read_timeout for the first byte.
+
+        Same semantics as pyserial's posix read (select, then read; readable with no
+        data means the device went away) but one system call pair per burst instead
+        of a read per requested size, which matters for latency.
+        """
+        ready, _, _ = select.select([fd], [], [], self.read_timeout)
+        if not ready:
+            return b""
+        try:
+            data = os.read(fd, 4096)
+        except BlockingIOError:
+            return b""
+        except OSError as exc:
+            raise DeviceUnavailable(f"{self.spec.path}: read failed: {exc}") from None
+        if not data:
+            raise DeviceUnavailable(f"{self.spec.path}: device reports readiness to read but returned no data "
+                                    "(disconnected)")
+        return data
 
     def _reading(self, report: Report) -> Reading:
         return Reading(report.t_capture_ns, channels=np.asarray(report.values))

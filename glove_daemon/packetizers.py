@@ -203,7 +203,7 @@ class FiveDT16Packetizer(Packetizer):
             values = struct.unpack_from(">16H", buf, 2)
             if max(values) > 4095:
                 return (1, "out_of_range", None)
-            return (self.DATA_LEN, None, ("data", tuple(float(v) for v in values), 0))
+            return (self.DATA_LEN, None, ("data", tuple(map(float, values)), 0))
         if kind == 0x49:  # 'I'
             if len(buf) < self.INFO_LEN:
                 return _NEED
