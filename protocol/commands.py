@@ -186,7 +186,8 @@ class Reply(Record):
 def _check_type(data: Mapping[str, Any], expected: str) -> None:
     typ = data.get("type", _MISSING)
     if typ is not _MISSING and typ != expected:
-        raise ValidationError(f"expected type {expected!r}, got {typ!r}"[:120],
+        shown = repr(typ[:40]) if type(typ) is str else type(typ).__name__
+        raise ValidationError(f"expected type {expected!r}, got {shown}",
                               reason="unknown_type", field="type")
 
 

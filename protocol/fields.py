@@ -38,7 +38,7 @@ __all__ = [
     "freeze",
 ]
 
-#: Longest actor, glove, object or session name, in characters.
+#: Longest actor, glove or object name, in characters (names go into topics).
 MAX_NAME_LEN = 64
 #: Deepest nesting of maps/arrays accepted inside free-form values (event details,
 #: object params, command args and results). msgpack itself stops at 1024; ours is
