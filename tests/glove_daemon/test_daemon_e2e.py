@@ -250,3 +250,41 @@ def test_calibrate_command_writes_a_usable_file(tmp_path):
     assert cal.open.tolist() == pytest.approx(np.rint(0.1 * 1023) * np.ones(10))
     assert cal.closed.tolist() == pytest.approx(np.rint(np.linspace(0.5, 0.9, 10) * 1023))
     assert math.isclose(cal.flexion(np.rint(np.linspace(0.5, 0.9, 10) * 1023))[3], 90.0)
+
+
+def test_text_glove_with_its_own_palm_values_is_tracked(free_tcp_port):
+    with make_emulator("text", rate=50, values=16) as em, \
+            Daemon("--device", f"text:{em.port}?values=16", "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, \
+            Subscriber(free_tcp_port) as sub:
+        got = sub.collect(15, timeout=15)
+        d.terminate()
+        sent = list(em.sent)
+    assert len(got) == 15, d.log()
+    hands = check_stream(got, sent, lambda raw: expected_flex("text", raw[:10]))
+    # Palm values as printed on the line (metres, degrees), flexions calibrated.
+    j0 = align(hands, sent, lambda h, s: np.allclose(h.values[:10], expected_flex("text", s.values[:10]), atol=1e-3)
+               and np.allclose(h.values[10:], s.values[10:], atol=1e-3))
+    assert j0 is not None
+    assert all(h.tracked is True for h in hands)
+
+
+def test_cli_emulator_process_drives_the_daemon(free_tcp_port):
+    emu = subprocess.Popen([sys.executable, "-m", "prehension", "glove", "emulate", "cyberglove", "--rate", "100"],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=cli_env(), cwd=ROOT)
+    try:
+        port = emu.stdout.readline().strip()
+        assert port.startswith("/dev/pts/"), port
+        with Daemon("--device", f"cyberglove:{port}", "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, \
+                Subscriber(free_tcp_port) as sub:
+            got = [h for h, _ in sub.collect(20, timeout=15)]
+            assert d.terminate() == 0
+        assert len(got) == 20, d.log()
+        assert [h.seq for h in got] == list(range(got[0].seq, got[0].seq + 20))
+        flex = np.array([h.values[:10] for h in got])
+        assert flex.min() >= 0 and flex.max() <= 90
+        emu.terminate()
+        assert emu.wait(5) == 0
+    finally:
+        if emu.poll() is None:
+            emu.kill()
+            emu.wait()
