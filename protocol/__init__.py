@@ -1,1 +1,94 @@
-"""The wire contract, version 1: pure encode/decode of ZeroMQ multipart messages (no sockets)."""
+"""The wire contract, version 1: pure encode/decode of ZeroMQ multipart messages (no sockets).
+
+Published messages (PUB/SUB) are ``[topic, payload]`` frames::
+
+    frames = protocol.encode(protocol.Hand(...))   # [b"hand/right", b"\\x89..."]
+    msg = protocol.decode(frames)                    # -> Hand, or raises ProtocolError
+
+Commands (ROUTER/REQ) are one payload frame each::
+
+    payload = protocol.encode_request(protocol.Request(1, "ping"))
+    request = protocol.decode_request(payload)
+    payload = protocol.encode_reply(protocol.Reply.success(request.id, {"pong": True}))
+
+Every failure is a :class:`ProtocolError` with a machine ``code`` for error replies.
+See docs/protocol.md for every type, field, encoding and limit.
+"""
+
+from __future__ import annotations
+
+from protocol.codec import (
+    DEFAULT_MAX_SIZE,
+    MAX_TOPIC_LEN,
+    decode,
+    decode_map,
+    encode,
+    stream_unpacker,
+)
+from protocol.commands import (
+    ErrorInfo,
+    Reply,
+    Request,
+    decode_reply,
+    decode_request,
+    encode_reply,
+    encode_request,
+)
+from protocol.errors import (
+    DecodeError,
+    MessageTooLarge,
+    ProtocolError,
+    UnsupportedVersion,
+    ValidationError,
+)
+from protocol.fields import MAX_DEPTH, MAX_NAME_LEN, FrozenMap
+from protocol.messages import (
+    HAND_SIDES,
+    HAND_VALUES,
+    VERSION,
+    Event,
+    Hand,
+    HandState,
+    Message,
+    Model,
+    Posture,
+    Scene,
+    SceneObject,
+    SourceFrame,
+)
+
+__all__ = [
+    "VERSION",
+    "DEFAULT_MAX_SIZE",
+    "MAX_TOPIC_LEN",
+    "MAX_DEPTH",
+    "MAX_NAME_LEN",
+    "HAND_VALUES",
+    "ProtocolError",
+    "DecodeError",
+    "ValidationError",
+    "UnsupportedVersion",
+    "MessageTooLarge",
+    "FrozenMap",
+    "Message",
+    "HAND_SIDES",
+    "Hand",
+    "Model",
+    "Posture",
+    "HandState",
+    "SourceFrame",
+    "Scene",
+    "SceneObject",
+    "Event",
+    "Request",
+    "Reply",
+    "ErrorInfo",
+    "encode",
+    "decode",
+    "decode_map",
+    "stream_unpacker",
+    "encode_request",
+    "decode_request",
+    "encode_reply",
+    "decode_reply",
+]
