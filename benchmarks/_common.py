@@ -92,6 +92,15 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}"
 
 
+def load_average() -> float:
+    """The 1-minute load average (NaN where the OS has none): on a shared box a load
+    above the core count means the timings above were taken with company."""
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return float("nan")
+
+
 def _is_number(v: object) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 

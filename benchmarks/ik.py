@@ -257,7 +257,7 @@ def bench_prehension(model, targets: np.ndarray, runs: int, seed: int, problems:
         "reasons": reasons,
         "cold_ms": 1e3 * _common.median(cold_runs),
         "cold_ms_runs": [1e3 * t for t in cold_runs],
-        "cold_success_ms": 1e3 * _common.median(np.median(cold_per_target, axis=0)[cold_check["success"]]),
+        "cold_success_ms": 1e3 * _common.median([_common.median(r[cold_check["success"]]) for r in cold_per_target]),
         "cold_p90_ms": 1e3 * float(np.percentile(cold_per_target, 90, axis=1).mean()),
         "cold_max_ms": 1e3 * float(cold_per_target.max(axis=1).mean()),
         "cold_iterations_median": float(np.median(iterations)),
@@ -448,7 +448,8 @@ def report(ours: dict, peers: dict, args, n: int) -> str:
          "% / ms", "", ""],
     ]
     out = [f"prehension IK benchmark: {n} targets, {args.runs} runs, seed {args.seed}, side {SIDE}",
-           f"machine: {_common.machine()}; thread pools pinned to 1",
+           f"machine: {_common.machine()}; thread pools pinned to 1; "
+           f"load average {ours['load_average'][0]:.2f} at start, {ours['load_average'][1]:.2f} at end",
            f"first call {ours['first_call_s']:.2f} s (numba compile or cache load), excluded from timing",
            "", _common.format_table(["figure", "value", "unit", "target", ""], rows), "",
            f"cold per-run medians (ms): {', '.join(f'{t:.4f}' for t in ours['cold_ms_runs'])}; "
@@ -470,8 +471,8 @@ def report(ours: dict, peers: dict, args, n: int) -> str:
         out.append(_common.format_table(["solver", "targets", "success %", "median ms", "ms if solved", "time ratio",
                                          "failed on a limit"], rows))
         out.append("time ratio = peer median / prehension median cold on the same targets ("
-                   + "; ".join(f"{peers[name]['targets']} targets: {peers[name]['prehension_ms_same_targets']:.4f} ms"
-                               for name in PEER_LABELS if name in peers) + ")")
+                   + "; ".join(sorted({f"{peers[name]['targets']} targets: {peers[name]['prehension_ms_same_targets']:.4f} ms"
+                                       for name in PEER_LABELS if name in peers})) + ")")
         if "urdf_fk_max_deviation" in peers:
             out.append(f"URDF cross-check: pinocchio FK vs ours at 20 random postures, max deviation "
                        f"{peers['urdf_fk_max_deviation']:.2g} (pose matrix entries, m)")
@@ -492,11 +493,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.targets < 1 or args.runs < 1:
         parser.error("--targets and --runs must be at least 1")
 
+    load_before = _common.load_average()
     model = build_model()
     _, targets = make_targets(model, args.targets, args.seed)
     problems = Problems()
     ours = bench_prehension(model, targets, args.runs, args.seed, problems)
     peers = {} if args.no_peers else run_peers(model, targets, ours, args, problems)
+    ours["load_average"] = [load_before, _common.load_average()]
     if args.json:
         ours.pop("cold_seconds")
         verdicts = {k: _common.verdict(ours[k], t, h) for k, (t, h, _) in TARGETS.items()}
