@@ -125,10 +125,11 @@ def _validate_targets(targets: np.ndarray) -> np.ndarray:
     T = np.asarray(targets, float)
     if T.ndim < 2 or T.shape[-2:] != (4, 4):
         raise IKError(f"targets must be (..., 4, 4) poses, got shape {T.shape}")
-    if not np.all(np.isfinite(T)):
+    if not np.isfinite(T).all():
         raise IKError("target contains non-finite values")
     R = T[..., :3, :3]
-    if not np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), atol=1e-6) or not np.allclose(np.linalg.det(R), 1.0, atol=1e-6):
+    # plain max-abs checks: np.allclose costs ~30 us each, a third of a warm solve
+    if np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max() > 1e-6 or np.abs(np.linalg.det(R) - 1.0).max() > 1e-6:
         raise IKError("target rotation is not a rotation matrix")
     return T
 
@@ -176,14 +177,15 @@ class ArmIK:
         n = self.model.n_dofs
         if initial is None:
             return np.zeros((B, n))
-        q = np.array(initial, float)
+        q = np.asarray(initial, float)
         if q.shape == (n,):
-            q = np.broadcast_to(q, (B, n)).copy()
-        if q.shape != (B, n):
+            q = q[None]
+        if q.shape not in ((B, n), (1, n)):
             raise IKError(f"initial posture must be ({n},) or ({B}, {n}) degrees, got shape {q.shape}")
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise IKError("initial posture contains non-finite values")
-        return self.model.clamp(q)
+        lo, hi = self.model.dof_limits[:, 0], self.model.dof_limits[:, 1]
+        return np.broadcast_to(np.minimum(np.maximum(q, lo), hi), (B, n))
 
     def _solve(self, T: np.ndarray, q0: np.ndarray) -> list[IKResult]:
         c = self.chain
@@ -195,7 +197,7 @@ class ArmIK:
             0.5 * POSITION_TOLERANCE, np.radians(0.5 * ORIENTATION_TOLERANCE_DEG),
             POSITION_TOLERANCE, np.radians(ORIENTATION_TOLERANCE_DEG))
         ok = self._ok(pe, oe)
-        q = q0.copy()
+        q = np.array(q0)  # q0 may be a broadcast view
         q[:, c.dofs] = np.degrees(theta)
         oe_deg = np.degrees(oe)
         return [IKResult(q[b], bool(ok[b]), float(pe[b]), float(oe_deg[b]), int(its[b]),
