@@ -90,9 +90,8 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
         grasp = np.array([0.12 * model.hand_length, 0.0, 0.0])
     elif strategy_name == "disk":
         grasp = np.array([0.30 * model.hand_length, 0.0, 0.0])
-    else:  # between the participating fingertips, on the palm plane
+    else:  # precision grips: the object's centre between the participating fingertips
         grasp = ((spheres[tips, :3] - p) @ R).mean(axis=0)
-        grasp[2] = 0.0
     return _HandShape(local, spheres[idx, 3].copy(), grasp)
 
 

@@ -49,38 +49,47 @@ def _finger_rates(fingers, fl1=1.0, fl2=1.0, fl3=0.8) -> dict[str, float]:
     return {f"{f}_{j}": r for f in fingers for j, r in (("fl1", fl1), ("fl2", fl2), ("fl3", fl3))}
 
 
-_THUMB_RATES = {"thumb_fl1": 0.9, "thumb_fl2": 1.0, "thumb_fl3": 0.8}
-_TUCKED = {f"{f}_{j}": v for f in ("ring", "pinky") for j, v in (("fl1", -70.0), ("fl2", -90.0), ("fl3", -60.0))}
+#: Precision grips push the thumb toward the fingers with its first (carpometacarpal)
+#: flexion and keep its distal joints nearly straight; power grips curl it.
+_THUMB_PRECISION = {"thumb_fl1": 1.0, "thumb_fl2": 0.35, "thumb_fl3": 0.2}
+_THUMB_POWER = {"thumb_fl1": 0.9, "thumb_fl2": 1.0, "thumb_fl3": 0.8}
+#: Fingers that take no part are curled into the palm, out of the object's way.
+_TUCK = {"fl1": -90.0, "fl2": -100.0, "fl3": -60.0}
+
+
+def _tucked(*fingers: str) -> dict[str, float]:
+    return {f"{f}_{j}": v for f in fingers for j, v in _TUCK.items()}
+
 
 STRATEGIES: dict[str, Strategy] = {
     "pinch": Strategy(
         "pinch", ("thumb", "index"),
-        MappingProxyType({"thumb_pivot": -60.0, "thumb_abduct": -10.0, "middle_fl1": -40.0, "middle_fl2": -60.0,
-                          "middle_fl3": -30.0, **_TUCKED}),
-        MappingProxyType({**_finger_rates(["index"], 1.0, 0.8, 0.4), **_THUMB_RATES}),
+        MappingProxyType({"thumb_pivot": -60.0, "thumb_abduct": -10.0, **_tucked("middle", "ring", "pinky")}),
+        MappingProxyType({**_finger_rates(["index"], 1.0, 0.6, 0.3), **_THUMB_PRECISION}),
         description="thumb and index fingertips; the other fingers tucked"),
     "tripod": Strategy(
         "tripod", ("thumb", "index", "middle"),
-        MappingProxyType({"thumb_pivot": -65.0, "thumb_abduct": -10.0, "index_pivot": 4.0, "middle_pivot": -4.0,
-                          **_TUCKED}),
-        MappingProxyType({**_finger_rates(["index", "middle"], 1.0, 0.8, 0.5), **_THUMB_RATES}),
+        MappingProxyType({"thumb_pivot": -65.0, "thumb_abduct": -18.0, "index_pivot": -5.0, "middle_pivot": 5.0,
+                          **_tucked("ring", "pinky")}),
+        MappingProxyType({**_finger_rates(["index", "middle"], 1.0, 0.6, 0.3), **_THUMB_PRECISION}),
         description="thumb, index and middle fingertips around a small round object"),
     "lateral": Strategy(
         "lateral", ("thumb", "index"),
-        MappingProxyType({"thumb_pivot": -15.0, "thumb_abduct": 10.0, "index_fl1": -35.0, "index_fl2": -50.0,
-                          "index_fl3": -20.0, "middle_fl1": -50.0, "middle_fl2": -70.0, "middle_fl3": -40.0, **_TUCKED}),
-        MappingProxyType({"index_fl1": 0.5, "index_fl2": 0.4, "index_fl3": 0.3, **_THUMB_RATES}),
+        MappingProxyType({"thumb_pivot": -20.0, "thumb_abduct": 25.0, "index_fl1": -20.0, "index_fl2": -30.0,
+                          **_tucked("middle", "ring", "pinky")}),
+        MappingProxyType({"index_fl1": 0.6, "index_fl2": 0.5, "index_fl3": 0.4, "thumb_abduct": 0.6,
+                          **_THUMB_PRECISION}),
         description="thumb pad against the side of the index"),
     "wrap": Strategy(
         "wrap", ALL_FINGERS,
         MappingProxyType({"thumb_pivot": -45.0, "thumb_abduct": -15.0}),
-        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 1.0, 0.8), **_THUMB_RATES, "metacarpus": 0.5}),
+        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 1.0, 0.8), **_THUMB_POWER, "metacarpus": 0.5}),
         palm=True, description="all fingers and the palm around the object"),
     "disk": Strategy(
         "disk", ALL_FINGERS,
         MappingProxyType({"thumb_pivot": -70.0, "thumb_abduct": -20.0, "index_pivot": 15.0, "middle_pivot": 5.0,
                           "ring_pivot": -8.0, "pinky_pivot": -15.0}),
-        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 0.6, 0.5), **_THUMB_RATES}),
+        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 0.6, 0.5), **_THUMB_PRECISION}),
         description="all fingers spread around the rim of a disc"),
 }
 
