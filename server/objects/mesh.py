@@ -101,13 +101,13 @@ class TriangleProximity:
         # Packed per-triangle table so each candidate costs one gather:
         # 0:9 rows a, ab, ac | 9 a·a | 10 ab·a | 11 ac·a | 12:15 inverse Gram g11 g12 g22 |
         # 15 e11 | 16 e12 | 17 e22 | 18:21 squared lengths of AB, CA, BC.
-        self._table = np.ascontiguousarray(np.column_stack([
+        self._tab = np.ascontiguousarray(np.column_stack([
             a, ab, ac,
             np.einsum("ij,ij->i", a, a), np.einsum("ij,ij->i", ab, a), np.einsum("ij,ij->i", ac, a),
             e22 / det, -e12 / det, e11 / det,
             e11, e12, e22,
             e11, e22, ebc,
-        ]))
+        ]).T)
         self._pseudo = self._pseudo_normals(mesh)
         self._build_samples(tri)
         self._build_tree(tri)
@@ -129,7 +129,8 @@ class TriangleProximity:
         table[:, VERT_A:VERT_C + 1] = vertex_pn[faces]
         table[:, EDGE_AB:EDGE_CA + 1] = edge_pn[inverse.reshape(nf, 3)]
         norm = np.linalg.norm(table, axis=2, keepdims=True)
-        return table / np.where(norm > 0.0, norm, 1.0)
+        # Flat (F * 7, 3) so a query gathers row t * 7 + feature.
+        return (table / np.where(norm > 0.0, norm, 1.0)).reshape(-1, 3)
 
     def _build_samples(self, tri: np.ndarray) -> None:
         centroid = tri.mean(axis=1)
@@ -174,67 +175,82 @@ class TriangleProximity:
                 continue
             order[lo:hi] = ids[np.argpartition(c[:, axis], half)]
             stack += [(lo, lo + half), (lo + half, hi)]
-        self._order = order
-        t_lo, t_hi = tri.min(axis=1)[self._order], tri.max(axis=1)[self._order]
-        self._tri_box = np.column_stack([0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)])
-        starts = np.arange(0, len(tri), LEAF_SIZE)
-        self._level_lo = [np.minimum.reduceat(t_lo, starts)]
-        self._level_hi = [np.maximum.reduceat(t_hi, starts)]
-        while len(self._level_lo[-1]) > BRANCH:
-            starts = np.arange(0, len(self._level_lo[-1]), BRANCH)
-            self._level_lo.append(np.minimum.reduceat(self._level_lo[-1], starts))
-            self._level_hi.append(np.maximum.reduceat(self._level_hi[-1], starts))
-        self._level_count = [len(b) for b in self._level_lo]
-        # Packed (centre, half-extent) rows: one gather per level in the traversal.
-        self._level_box = [np.column_stack([0.5 * (lo + hi), 0.5 * (hi - lo)])
-                           for lo, hi in zip(self._level_lo, self._level_hi)]
+        t_lo, t_hi = tri.min(axis=1)[order], tri.max(axis=1)[order]
+        levels_lo, levels_hi = [t_lo], [t_hi]
+        width = LEAF_SIZE
+        while True:
+            starts = np.arange(0, len(levels_lo[-1]), width)
+            levels_lo.append(np.minimum.reduceat(levels_lo[-1], starts))
+            levels_hi.append(np.maximum.reduceat(levels_hi[-1], starts))
+            if len(levels_lo[-1]) <= BRANCH:
+                break
+            width = BRANCH
 
-    # -- narrow phase -----------------------------------------------------------------
-    def _pair_distance2(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Squared distance from p[i] to triangle t[i] ((m, 3) and (m,) aligned).
+        # Boxes as (6, N) (centre; half-extent), each level padded to whole groups of its
+        # parent's width with empty boxes (half-extent −inf: never within reach), so the
+        # traversal never needs a bounds check.
+        def packed(lo: np.ndarray, hi: np.ndarray, multiple: int) -> np.ndarray:
+            pad = (-len(lo)) % multiple
+            box = np.concatenate([0.5 * (lo + hi), 0.5 * (hi - lo)], axis=1)
+            empty = np.zeros((pad, 6))
+            empty[:, 3:] = -np.inf
+            return np.ascontiguousarray(np.concatenate([box, empty]).T)
 
-        Written for few numpy calls: one gather of the packed per-triangle table, one
-        einsum for a·p, ab·p, ac·p; the three edges are handled as one (m, 3) array and
-        the face by barycentrics from the precomputed inverse Gram matrix."""
-        row = self._table[t]  # (m, 21)
-        x = np.einsum("mij,mj->mi", row[:, :9].reshape(-1, 3, 3), p)
-        ap2 = np.einsum("ij,ij->i", p, p) - 2.0 * x[:, 0] + row[:, 9]
-        d1 = x[:, 1] - row[:, 10]  # ab·(p − a)
-        d2 = x[:, 2] - row[:, 11]  # ac·(p − a)
-        # Face: barycentrics of the projection; inside the triangle the plane distance wins.
-        v = row[:, 12] * d1 + row[:, 13] * d2
-        w = row[:, 13] * d1 + row[:, 14] * d2
+        self._tri_box = packed(t_lo, t_hi, LEAF_SIZE)
+        self._order = np.concatenate([order, np.zeros((-len(order)) % LEAF_SIZE, dtype=order.dtype)])
+        self._level_box = [packed(levels_lo[i], levels_hi[i], BRANCH) for i in range(1, len(levels_lo))]
+        self._level_count = [len(lo) for lo in levels_lo[1:]]
+
+    # -- narrow phase ------------------------------------------------------------------
+    # Hot paths work on "structure of arrays": points as (3, n), the triangle table as
+    # (21, F), pairs as columns, and gather with ndarray.take, which on this machine is
+    # several times faster than fancy indexing of rows.
+    def _pair_distance2(self, qt: np.ndarray, pi: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Squared distance from point qt[:, pi[i]] to triangle t[i]: qt (3, n) local points,
+        pi and t (m,) → (m,).
+
+        One gather of the packed table, one einsum for a·p, ab·p, ac·p; the face is solved
+        by barycentrics from the precomputed inverse Gram matrix and the three edges as one
+        (3, m) array."""
+        p = qt.take(pi, axis=1)
+        r = self._tab.take(t, axis=1)
+        x = np.einsum("ijm,jm->im", r[:9].reshape(3, 3, -1), p)
+        ap2 = np.einsum("im,im->m", p, p) - 2.0 * x[0] + r[9]
+        d1 = x[1] - r[10]  # ab·(p − a)
+        d2 = x[2] - r[11]  # ac·(p − a)
+        v = r[12] * d1 + r[13] * d2
+        w = r[13] * d1 + r[14] * d2
         face = ap2 - (v * d1 + w * d2)
         inside = (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
-        # Edges AB, CA (from A) and BC (from B): dot of the start→p vector with the edge.
-        dots = np.stack([d1, d2, d2 - d1 - row[:, 16] + row[:, 15]], axis=1)  # (m, 3)
-        starts = np.stack([ap2, ap2, ap2 - 2.0 * d1 + row[:, 15]], axis=1)
-        lens = row[:, 18:21]
+        # Edges AB, CA (walked from A) and BC (from B): start→p dotted with the edge.
+        dots = np.stack([d1, d2, d2 - d1 - r[16] + r[15]])
+        starts = np.stack([ap2, ap2, ap2 - 2.0 * d1 + r[15]])
+        lens = r[18:21]
         s = np.clip(dots / lens, 0.0, 1.0)
-        edge = (starts - s * (2.0 * dots - s * lens)).min(axis=1)
+        edge = (starts - s * (2.0 * dots - s * lens)).min(axis=0)
         return np.maximum(np.where(inside, face, edge), 0.0)
 
-    def _closest_on(self, p: np.ndarray, t: np.ndarray):
-        """Closest point (m, 3) and feature code (m,) of p[i] on triangle t[i]; the same
-        arithmetic as _pair_distance2, then (v, w) of the winning face or edge."""
-        row = self._table[t]
-        x = np.einsum("mij,mj->mi", row[:, :9].reshape(-1, 3, 3), p)
-        ap2 = np.einsum("ij,ij->i", p, p) - 2.0 * x[:, 0] + row[:, 9]
-        d1 = x[:, 1] - row[:, 10]
-        d2 = x[:, 2] - row[:, 11]
-        v = row[:, 12] * d1 + row[:, 13] * d2
-        w = row[:, 13] * d1 + row[:, 14] * d2
+    def _closest_on(self, qt: np.ndarray, t: np.ndarray):
+        """Closest point (3, n) and feature code (n,) of point qt[:, i] on triangle t[i];
+        the arithmetic of _pair_distance2, then (v, w) of the winning face or edge."""
+        r = self._tab.take(t, axis=1)
+        x = np.einsum("ijm,jm->im", r[:9].reshape(3, 3, -1), qt)
+        ap2 = np.einsum("im,im->m", qt, qt) - 2.0 * x[0] + r[9]
+        d1 = x[1] - r[10]
+        d2 = x[2] - r[11]
+        v = r[12] * d1 + r[13] * d2
+        w = r[13] * d1 + r[14] * d2
         inside = (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
-        dots = np.stack([d1, d2, d2 - d1 - row[:, 16] + row[:, 15]], axis=1)
-        starts = np.stack([ap2, ap2, ap2 - 2.0 * d1 + row[:, 15]], axis=1)
-        lens = row[:, 18:21]
+        dots = np.stack([d1, d2, d2 - d1 - r[16] + r[15]])
+        starts = np.stack([ap2, ap2, ap2 - 2.0 * d1 + r[15]])
+        lens = r[18:21]
         s = np.clip(dots / lens, 0.0, 1.0)
-        k = np.argmin(starts - s * (2.0 * dots - s * lens), axis=1)
-        sk = s[np.arange(len(t)), k]
+        k = np.argmin(starts - s * (2.0 * dots - s * lens), axis=0)
+        sk = s[k, np.arange(len(t))]
         # Edge k: 0 = AB at (v, w) = (s, 0); 1 = CA walked A→C at (0, s); 2 = BC at (1 − s, s).
         v = np.where(inside, v, np.where(k == 0, sk, np.where(k == 2, 1.0 - sk, 0.0)))
         w = np.where(inside, w, np.where(k == 0, 0.0, sk))
-        closest = row[:, 0:3] + v[:, None] * row[:, 3:6] + w[:, None] * row[:, 6:9]
+        closest = r[0:3] + v * r[3:6] + w * r[6:9]
         code = np.where(sk <= 0.0, _EDGE_START[k], np.where(sk >= 1.0, _EDGE_END[k], _EDGE_CODE[k]))
         return closest, np.where(inside, FACE, code)
 
@@ -245,11 +261,12 @@ class TriangleProximity:
         n = len(q)
         if n == 0:
             return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.intp)
+        qt = np.ascontiguousarray(q.T)
         k = min(FIRST_K, self.sample_count)
         sd, si = self._tree.query(q, k=k)
         sd, si = np.reshape(sd, (n, k)), np.reshape(si, (n, k))
-        cand = self._sample_owner[si]
-        d2 = self._pair_distance2(np.repeat(q, k, axis=0), cand.ravel()).reshape(n, k)
+        cand = self._sample_owner.take(si)
+        d2 = self._pair_distance2(qt, np.repeat(np.arange(n), k), cand.ravel()).reshape(n, k)
         rows = np.arange(n)
         j = np.argmin(d2, axis=1)
         best_t, best_d2 = cand[rows, j], d2[rows, j]
@@ -257,48 +274,47 @@ class TriangleProximity:
             # A triangle none of whose samples is among the k is at least sd_k − cover away.
             unproven = np.flatnonzero(np.sqrt(best_d2) > sd[:, -1] - self._cover)
             if len(unproven):
-                self._descend(q, unproven, best_t, best_d2)
-        return self._finish(q, best_t)
+                self._descend(qt, unproven, best_t, best_d2)
+        return self._finish(q, qt, best_t)
 
-    def _descend(self, q: np.ndarray, todo: np.ndarray, best_t: np.ndarray, best_d2: np.ndarray) -> None:
+    def _descend(self, qt: np.ndarray, todo: np.ndarray, best_t: np.ndarray, best_d2: np.ndarray) -> None:
         """Exact answer for points the sample proof did not settle: walk the hierarchy one
         level per step for all of them at once, pruning boxes farther than the current best
         (which the k-nearest pass made tight), then test the surviving triangles."""
-        qs = q[todo]
-        limit2 = best_d2[todo] * (1.0 + 1e-9) + ZERO_LENGTH**2
+        qs = np.ascontiguousarray(qt.take(todo, axis=1))
+        limit2 = best_d2.take(todo) * (1.0 + 1e-9) + ZERO_LENGTH**2
         top = self._level_count[-1]
-        point = np.repeat(np.arange(len(todo)), top)
+        slot = np.repeat(np.arange(len(todo)), top)  # index into todo
         node = np.tile(np.arange(top), len(todo))
         for level in range(len(self._level_count) - 1, -1, -1):
-            box = self._level_box[level][node]  # (m, 6): centre, half-extent
-            gap = np.maximum(np.abs(qs[point] - box[:, :3]) - box[:, 3:], 0.0)
-            keep = np.einsum("ij,ij->i", gap, gap) <= limit2[point]
+            box = self._level_box[level].take(node, axis=1)  # (6, m): centre, half-extent
+            gap = np.maximum(np.abs(qs.take(slot, axis=1) - box[:3]) - box[3:], 0.0)
+            keep = np.einsum("im,im->m", gap, gap) <= limit2.take(slot)
             width = BRANCH if level > 0 else LEAF_SIZE
-            count = self._level_count[level - 1] if level > 0 else len(self._order)
-            child = (node[keep, None] * width + np.arange(width)).ravel()
-            point = np.repeat(point[keep], width)
-            valid = child < count
-            point, node = point[valid], child[valid]
-        box = self._tri_box[node]
-        gap = np.maximum(np.abs(qs[point] - box[:, :3]) - box[:, 3:], 0.0)
-        keep = np.einsum("ij,ij->i", gap, gap) <= limit2[point]
-        point, tri = point[keep], self._order[node[keep]]
-        d2 = self._pair_distance2(qs[point], tri)
+            # Levels are padded with empty boxes, so every child index exists.
+            node = (node.compress(keep)[:, None] * width + np.arange(width)).ravel()
+            slot = np.repeat(slot.compress(keep), width)
+        box = self._tri_box.take(node, axis=1)
+        gap = np.maximum(np.abs(qs.take(slot, axis=1) - box[:3]) - box[3:], 0.0)
+        keep = np.einsum("im,im->m", gap, gap) <= limit2.take(slot)
+        slot, tri = slot.compress(keep), self._order.take(node.compress(keep))
+        d2 = self._pair_distance2(qs, slot, tri)
         # Per point the candidate with the least d2: sort by (point, d2), take group firsts.
         # The current best triangle always survives the pruning, so every point has one.
-        order = np.lexsort((d2, point))
-        first = order[np.r_[True, point[order[1:]] != point[order[:-1]]]]
-        best_t[todo[point[first]]] = tri[first]
+        order = np.lexsort((d2, slot))
+        ordered = slot.take(order)
+        first = order.compress(np.r_[True, ordered[1:] != ordered[:-1]])
+        best_t[todo.take(slot.take(first))] = tri.take(first)
 
-    def _finish(self, q: np.ndarray, t: np.ndarray):
-        closest, region = self._closest_on(q, t)
+    def _finish(self, q: np.ndarray, qt: np.ndarray, t: np.ndarray):
+        closest_t, region = self._closest_on(qt, t)
+        closest = closest_t.T
         diff = q - closest
-        dist = np.linalg.norm(diff, axis=1)
-        pn = self._pseudo[t, region]
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        pn = self._pseudo.take(t * 7 + region, axis=0)
         sign = np.where(np.einsum("ij,ij->i", diff, pn) < 0.0, -1.0, 1.0)
         off = dist > ZERO_LENGTH
-        normal = pn.copy()
-        normal[off] = sign[off, None] * diff[off] / dist[off, None]
+        normal = np.where(off[:, None], diff * (sign / np.where(off, dist, 1.0))[:, None], pn)
         return sign * dist, closest, normal, t
 
 
