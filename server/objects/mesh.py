@@ -48,10 +48,14 @@ LEAF_SIZE = 8
 BRANCH = 8
 # Nearest samples whose triangles are tested first; their proof settles most points near
 # the surface without touching the hierarchy.
-FIRST_K = 8
+FIRST_K = 16
 # No triangle is split finer than this many parts per edge (bounds the sample count for a
 # mesh mixing huge and tiny triangles); the proof uses the actual covering radius anyway.
 MAX_SPLIT = 64
+# Sample spacing as a multiple of the median reach: only triangles well above the median
+# are split, so a regular mesh gets one sample per triangle (fewer samples, so the k
+# nearest reach farther and prove more points).
+SAMPLE_SPACING = 1.5
 # Total samples allowed as a multiple of the face count before the spacing is coarsened.
 MAX_SAMPLES_PER_FACE = 8
 
@@ -135,7 +139,7 @@ class TriangleProximity:
     def _build_samples(self, tri: np.ndarray) -> None:
         centroid = tri.mean(axis=1)
         reach = np.linalg.norm(tri - centroid[:, None], axis=2).max(axis=1)  # (F,)
-        spacing = float(np.median(reach))
+        spacing = SAMPLE_SPACING * float(np.median(reach))
         while True:
             split = np.clip(np.ceil(reach / max(spacing, 1e-300)), 1, MAX_SPLIT).astype(int)
             if (split**2).sum() <= MAX_SAMPLES_PER_FACE * len(tri) or spacing >= reach.max():
