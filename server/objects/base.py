@@ -197,8 +197,12 @@ class SolidObject:
     def contacts(self, centres: Any, radii: Any) -> np.ndarray:
         """(n,) bool: sphere i (centre (n, 3) world, radius scalar or (n,) metres) touches
         or penetrates the object, i.e. signed distance of its centre < its radius."""
-        r = np.broadcast_to(np.asarray(radii, dtype=np.float64), (len(np.asarray(centres)),))
-        return self.query(centres).distance < r
+        q = self.query(centres)
+        try:
+            r = np.broadcast_to(np.asarray(radii, dtype=np.float64), q.distance.shape)
+        except (TypeError, ValueError) as exc:
+            raise ObjectError(f"radii must be a number or one per centre ({exc})") from None
+        return q.distance < r
 
     def _query_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
         raise NotImplementedError
@@ -261,12 +265,12 @@ class SolidObject:
         """(m, 3) world unit outward normals of the faces that :meth:`visible_faces` indexes."""
         return self._rotate(self._local_faces()[1])
 
-    def visible_faces(self, viewpoint: Any) -> np.ndarray:
+    def visible_faces(self, viewpoint: Any, occlusion: bool = False) -> np.ndarray:
         """(m,) bool: face i is front-facing from ``viewpoint`` ((3,) world, metres).
 
-        Back-face test only (the face's outward normal points toward the viewpoint); this
-        is exact for convex shapes (every primitive); for a non-convex mesh a front face can
-        still be hidden by another part of the mesh.
+        Back-face test (the face's outward normal points toward the viewpoint), exact for
+        convex shapes (every primitive), so ``occlusion`` changes nothing here; a mesh
+        additionally casts rays when ``occlusion`` is true (MeshObject.visible_faces).
         """
         v = check_point(viewpoint, "viewpoint")
         centres, normals = self._local_faces()

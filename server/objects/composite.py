@@ -124,6 +124,12 @@ class Composite(SolidObject):
             normals.append(n @ local[:3, :3].T)
         return np.concatenate(centres), np.concatenate(normals)
 
+    def visible_faces(self, viewpoint: Any, occlusion: bool = False) -> np.ndarray:
+        """The parts' visible_faces concatenated (face_parts() tells whose). ``occlusion``
+        is passed to each part (a mesh part hides its own faces); one part hiding another's
+        faces is not tested."""
+        return np.concatenate([p.visible_faces(viewpoint, occlusion) for p in self._parts])
+
     def face_parts(self) -> np.ndarray:
         """(m,) index of the part each face (of face_centers / visible_faces) belongs to."""
         return np.concatenate([np.full(len(p._local_faces()[0]), i) for i, p in enumerate(self._parts)])

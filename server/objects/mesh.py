@@ -38,7 +38,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from server.objects.base import ZERO_LENGTH, ObjectError, SolidObject, check_keys
+from server.objects.base import ZERO_LENGTH, ObjectError, SolidObject, check_keys, check_point
 
 log = logging.getLogger(__name__)
 
@@ -62,12 +62,15 @@ MAX_SAMPLES_PER_FACE = 8
 # Closest-point feature codes (index into the per-triangle pseudo-normal table).
 FACE, VERT_A, VERT_B, VERT_C, EDGE_AB, EDGE_BC, EDGE_CA = range(7)
 
+# Occlusion rays stop this fraction short of both ends, so the face a ray aims at (and a
+# viewpoint lying on a face) does not count as blocking.
+SEGMENT_EPS = 1e-6
+
 # Per edge index k (AB, CA walked from A, BC): the feature codes of its start, end, interior.
 _EDGE_START = np.array([VERT_A, VERT_A, VERT_B])
 _EDGE_END = np.array([VERT_B, VERT_C, VERT_C])
 _EDGE_CODE = np.array([EDGE_AB, EDGE_CA, EDGE_BC])
 
-MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
 
 
 def _split_pattern(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -310,6 +313,59 @@ class TriangleProximity:
         first = order.compress(np.r_[True, ordered[1:] != ordered[:-1]])
         best_t[todo.take(slot.take(first))] = tri.take(first)
 
+    def segments_blocked(self, origin: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """(m,) bool: the segment from ``origin`` (3,) to targets[i] ((m, 3), local frame)
+        crosses a triangle strictly between its ends (end-parameter margin SEGMENT_EPS,
+        so the triangle a target lies on does not block it).
+
+        The hierarchy is walked for all segments at once with a slab test per box, then
+        Möller–Trumbore on the leaves' triangles."""
+        m = len(targets)
+        if m == 0:
+            return np.zeros(0, dtype=bool)
+        d = np.ascontiguousarray((targets - origin).T)  # (3, m)
+        with np.errstate(divide="ignore"):
+            inv = 1.0 / d
+        o = origin[:, None]
+
+        def crosses(box: np.ndarray, ray: np.ndarray) -> np.ndarray:
+            iv = inv.take(ray, axis=1)
+            with np.errstate(invalid="ignore"):
+                t1 = (box[:3] - box[3:] - o) * iv
+                t2 = (box[:3] + box[3:] - o) * iv
+            # fmin/fmax skip the NaN of 0 · inf (a segment parallel to a slab face).
+            near = np.fmax.reduce(np.fmin(t1, t2), axis=0)
+            far = np.fmin.reduce(np.fmax(t1, t2), axis=0)
+            # Padding boxes (half-extent −inf) must never be entered.
+            return (far >= np.maximum(near, 0.0)) & (near <= 1.0) & (box[3] >= 0.0)
+
+        top = self._level_count[-1]
+        ray = np.repeat(np.arange(m), top)
+        node = np.tile(np.arange(top), m)
+        for level in range(len(self._level_count) - 1, -1, -1):
+            keep = crosses(self._level_box[level].take(node, axis=1), ray)
+            width = BRANCH if level > 0 else LEAF_SIZE
+            node = (node.compress(keep)[:, None] * width + np.arange(width)).ravel()
+            ray = np.repeat(ray.compress(keep), width)
+        keep = crosses(self._tri_box.take(node, axis=1), ray)
+        ray, tri = ray.compress(keep), self._order.take(node.compress(keep))
+        r = self._tab.take(tri, axis=1)
+        a, e1, e2 = r[0:3], r[3:6], r[6:9]
+        dr = d.take(ray, axis=1)
+        pvec = np.cross(dr, e2, axis=0)
+        det = (e1 * pvec).sum(axis=0)
+        ok = np.abs(det) > 1e-300
+        inv_det = 1.0 / np.where(ok, det, 1.0)
+        tvec = o - a
+        u = (tvec * pvec).sum(axis=0) * inv_det
+        qvec = np.cross(tvec, e1, axis=0)
+        v = (dr * qvec).sum(axis=0) * inv_det
+        t = (e2 * qvec).sum(axis=0) * inv_det
+        hit = ok & (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0) & (t > SEGMENT_EPS) & (t < 1.0 - SEGMENT_EPS)
+        blocked = np.zeros(m, dtype=bool)
+        blocked[ray.compress(hit)] = True
+        return blocked
+
     def _finish(self, q: np.ndarray, qt: np.ndarray, t: np.ndarray):
         closest_t, region = self._closest_on(qt, t)
         closest = closest_t.T
@@ -436,6 +492,21 @@ class MeshObject(SolidObject):
     def _query_local(self, q):
         d, c, n, t = self._proximity.query(q)
         return d, c, n, {"face": t}
+
+    def visible_faces(self, viewpoint: Any, occlusion: bool = False) -> np.ndarray:
+        """(F,) bool per triangle: front-facing from ``viewpoint`` ((3,) world) and, with
+        ``occlusion``, not hidden by another part of this mesh (a segment from the
+        viewpoint to the face centre crosses no other triangle). Occlusion casts one ray per
+        front face (0.1–0.3 s for a 10,000-face mesh on the development machine); the
+        back-face test alone is exact for a convex mesh."""
+        front = super().visible_faces(viewpoint)
+        if not occlusion or not front.any():
+            return front
+        v_local = self.to_local(check_point(viewpoint, "viewpoint")[None])[0]
+        ids = np.flatnonzero(front)
+        centres = self._mesh.triangles_center[ids]
+        front[ids[self._proximity.segments_blocked(v_local, centres)]] = False
+        return front
 
     def oriented_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Minimum-volume-ish oriented bounding box: (box→world 4×4, extents (3,) metres).

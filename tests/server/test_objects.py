@@ -242,6 +242,8 @@ def test_contacts_is_distance_below_radius():
     centres = [[0.105, 0, 0], [0.12, 0, 0], [0, 0, 0]]
     np.testing.assert_array_equal(s.contacts(centres, 0.01), [True, False, True])
     np.testing.assert_array_equal(s.contacts(centres, [0.001, 0.03, 0.0]), [False, True, True])
+    with pytest.raises(ObjectError, match="radii"):
+        s.contacts(centres, [0.01, 0.02])
 
 
 def test_empty_batch():

@@ -198,6 +198,43 @@ def test_mesh_visibility_is_back_face():
     assert 0.3 < vis.mean() < 0.6
 
 
+def test_mesh_occlusion_by_itself():
+    # Two cubes in one mesh on the x axis; seen from +x the far cube's +x face is
+    # front-facing but hidden behind the near cube.
+    far = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
+    near = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
+    near.apply_translation([0.3, 0, 0])
+    both = trimesh.util.concatenate([far, near])
+    obj = MeshObject(both)
+    plus_x = both.face_normals[:, 0] > 0.9
+    in_far = np.arange(len(both.faces)) < len(far.faces)
+    viewpoint = [1.0, 0.01, 0.02]
+    front = obj.visible_faces(viewpoint)
+    np.testing.assert_array_equal(front, plus_x)
+    seen = obj.visible_faces(viewpoint, occlusion=True)
+    np.testing.assert_array_equal(seen, plus_x & ~in_far)
+    # From high above the gap, the tops and the two faces facing each other across the
+    # gap are front-facing, and nothing hides them.
+    above = obj.visible_faces([0.15, 0, 2])
+    inner = (plus_x & in_far) | ((both.face_normals[:, 0] < -0.9) & ~in_far)
+    np.testing.assert_array_equal(above, (both.face_normals[:, 2] > 0.9) | inner)
+    np.testing.assert_array_equal(obj.visible_faces([0.15, 0, 2], occlusion=True), above)
+    # Posed: the same scene rotated and moved, viewpoint moved with it.
+    m = trimesh.transformations.rotation_matrix(1.0, [0, 1, 1])
+    m[:3, 3] = [2, 3, 4]
+    obj.pose = m
+    np.testing.assert_array_equal(obj.visible_faces(trimesh.transform_points([viewpoint], m)[0], occlusion=True),
+                                  plus_x & ~in_far)
+
+
+def test_torus_occlusion_subset_of_front(torus):
+    mesh, obj = torus
+    front = obj.visible_faces([1.0, 0, 0])
+    seen = obj.visible_faces([1.0, 0, 0], occlusion=True)
+    assert np.all(seen <= front) and 0 < seen.sum() < front.sum()  # the far ring is partly hidden
+    np.testing.assert_array_equal(obj.visible_faces([0, 0, 1.0], occlusion=True), obj.visible_faces([0, 0, 1.0]))
+
+
 def write(tmp_path, name, content: bytes):
     p = tmp_path / name
     p.write_bytes(content)
