@@ -94,6 +94,11 @@ def main() -> int:
         peer_t = median_time(peer, max(5, args.repeats // 30))
         peer_err = np.abs(np.abs(peer()) - np.abs(obj.signed_distance(pts))).max()
         print(f"  {spread * 1e3:11.1f} mm {ours * 1e6:9.1f} {peer_t * 1e6:10.1f} {peer_t / ours:9.1f} {peer_err:17.2e}")
+
+    viewpoint = obj.center + pose[:3, :3] @ np.array([0.5, 0.0, 0.1])
+    back = median_time(lambda: obj.visible_faces(viewpoint), max(5, args.repeats // 10))
+    occluded = median_time(lambda: obj.visible_faces(viewpoint, occlusion=True), 5)
+    print(f"  visible_faces: back-face {back * 1e3:.2f} ms, with self-occlusion rays {occluded * 1e3:.1f} ms")
     return 0
 
 
