@@ -1,27 +1,28 @@
-"""Triangle-mesh objects: exact signed distance through a sampled k-d tree broad phase and
-an exact, vectorised point–triangle narrow phase; signs from angle-weighted pseudo-normals.
+"""Triangle-mesh objects: exact signed distance, closest point and normal for batches of
+points, through a sampled k-d tree, a wide bounding-volume hierarchy and an exact
+vectorised point–triangle distance; signs from angle-weighted pseudo-normals.
 
 Why this design (see docs/objects.md for figures):
 
-* Broad phase. Every triangle is covered by sample points (its centroid, or the centroids
-  of an n×n subdivision for triangles much larger than the typical one) such that every
-  point of triangle T lies within ``h`` of one of T's samples. A scipy cKDTree over the
-  samples answers "k nearest samples" for a whole batch in one C call. If the best exact
-  distance found among the candidates' triangles is d and the k-th sample is at distance
-  d_k, any triangle with no sample among the k is at least d_k − h away; so d ≤ d_k − h
-  proves the answer exact. Points that fail the proof are retried with a larger k and,
-  if still unproven, with a ball query of radius d + h (exact by the same argument). No
-  new dependency (rtree/embree) is needed and the tree is built once per mesh.
-* Narrow phase. Ericson's closest-point-on-triangle region test, written so the per-pair
-  work is one (3×3)·p product plus scalar arithmetic: the edge vectors' dot products are
-  precomputed per triangle, the squared distance is expanded from barycentrics, and only
-  each point's winning triangle gets its closest point rebuilt in 3-D.
-* Sign. The closest point's feature (face, edge or vertex, from the region test) gives
-  its angle-weighted pseudo-normal (Bærentzen & Aanæs 2005); sign(dot(p − c, pn)) is the
-  exact inside/outside for a closed, consistently wound mesh. For an open mesh the same
-  rule says on which side of the nearest feature the point is (front = the side the
-  winding's normals face); that is no inside/outside but is stable and continuous away
-  from the boundary. ``is_closed`` tells which case applies.
+* Proof by samples. Every triangle is covered by sample points on it (its centroid, or
+  the centroids of an n×n subdivision for triangles much larger than the typical one)
+  such that every point of triangle T lies within ``cover`` of one of T's samples. A
+  scipy cKDTree answers "k nearest samples" for the whole batch in one C call; their
+  triangles get exact distances. A triangle with no sample among the k is at least
+  d_k − cover away, so best ≤ d_k − cover proves a point's answer.
+* Hierarchy for the rest. Triangles ordered by recursive median splits, leaves of
+  LEAF_SIZE, inner nodes of BRANCH children, exact AABBs, stored implicitly (node j's
+  children are j·B … j·B + B − 1). The unproven points walk it together, one numpy step
+  per level, pruning boxes farther than their current best (already tight), so every
+  answer is exact, near or far. No new dependency (rtree, embree) is needed.
+* Narrow phase. Per pair one gather of a packed per-triangle table and one einsum; the
+  face by barycentrics from the precomputed inverse Gram matrix, the three edges as one
+  array, the squared distance expanded from dot products. Only each point's winning
+  triangle gets its closest point and feature (face, edge, vertex) rebuilt.
+* Sign. The feature's angle-weighted pseudo-normal (Bærentzen & Aanæs 2005) gives
+  sign(dot(p − c, pn)): exact inside/outside for a closed, consistently wound mesh. For
+  an open mesh the same rule tells on which side of the nearest feature the point is
+  (front = the side the winding's normals face); ``is_closed`` says which case applies.
 
 Everything is precomputed in the mesh's local frame; the object's pose only transforms
 query points, so moving a mesh object costs nothing.
