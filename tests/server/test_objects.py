@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from server.errors import ServerError
 from server.objects import (
@@ -415,3 +417,40 @@ def test_bad_points(points):
 def test_classes_are_what_make_object_returns():
     assert type(make_object("cube", {"size": 1})) is Cube
     assert type(make_object("composite", HEAD)) is Composite
+
+
+# -- random shapes (hypothesis): thin discs, needles, cones, flat boxes ----------------------
+
+lengths = st.floats(min_value=1e-3, max_value=0.5)
+
+
+@st.composite
+def primitive_specs(draw):
+    kind = draw(st.sampled_from(["box", "sphere", "cylinder", "frustum"]))
+    if kind == "box":
+        return kind, {"extents": [draw(lengths), draw(lengths), draw(lengths)]}
+    if kind == "sphere":
+        return kind, {"radius": draw(lengths)}
+    if kind == "cylinder":
+        return kind, {"radius": draw(lengths), "height": draw(lengths)}
+    r0 = draw(st.one_of(st.just(0.0), lengths))
+    r1 = draw(lengths) if r0 == 0.0 else draw(st.one_of(st.just(0.0), lengths))
+    return kind, {"bottom_radius": r0, "top_radius": r1, "height": draw(lengths)}
+
+
+@settings(max_examples=60, deadline=None)
+@given(primitive_specs(), st.integers(0, 2**32 - 1))
+def test_random_shapes_sdf_properties(spec, seed):
+    shape, params = spec
+    obj = make_object(shape, params)
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(scale=obj.bounding_radius, size=(64, 3))
+    q = obj.query(pts)
+    np.testing.assert_allclose(np.linalg.norm(q.normal, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(q.closest + q.distance[:, None] * q.normal, pts, atol=1e-12)
+    np.testing.assert_allclose(obj.query(q.closest).distance, 0.0, atol=1e-12)
+    clear = np.abs(q.distance) > 1e-9
+    np.testing.assert_array_equal((q.distance < 0)[clear], inside_reference(shape, params, pts)[clear])
+    surface = obj.local_mesh().vertices
+    nearest = np.min(np.linalg.norm(pts[:, None, :] - surface[None], axis=2), axis=1)
+    assert np.all(np.abs(q.distance) <= nearest + 1e-12)
