@@ -249,7 +249,8 @@ def test_contacts_is_distance_below_radius():
 
 
 def test_empty_batch():
-    for shape, params in ALL_PRIMITIVES:
+    square = {"vertices": [[0, 0, 0], [1, 0, 0], [1, 1, 0]], "faces": [[0, 1, 2]]}
+    for shape, params in ALL_PRIMITIVES + [("composite", HEAD), ("mesh", square)]:
         q = make_object(shape, params).query(np.zeros((0, 3)))
         assert q.distance.shape == (0,) and q.closest.shape == (0, 3) and q.normal.shape == (0, 3)
 
