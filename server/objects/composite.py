@@ -33,6 +33,8 @@ class Composite(SolidObject):
     def __init__(self, parts: list[SolidObject], local_poses: list[np.ndarray], pose: Any = None):
         if not parts:
             raise ObjectError("composite params: 'parts' must not be empty")
+        if not all(isinstance(p, SolidObject) for p in parts) or len(local_poses) != len(parts):
+            raise ObjectError("composite needs one SolidObject and one local pose per part")
         super().__init__(pose)
         self._parts = list(parts)
         self._local_poses = [check_pose(p, f"composite part {i} pose") for i, p in enumerate(local_poses)]

@@ -63,19 +63,19 @@ class Box(SolidObject):
     FACE_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
     def __init__(self, extents: Any, pose: Any = None):
+        """extents: 3 edge lengths (metres, > 0); raises ObjectError otherwise."""
         super().__init__(pose)
-        self._extents = np.array(extents, dtype=np.float64).reshape(3)
+        e = extents
+        if isinstance(e, (str, bytes, Mapping)) or not hasattr(e, "__len__") or len(e) != 3:
+            raise ObjectError("box params: 'extents' must be a list of 3 lengths [x, y, z] in metres")
+        values = {str(i): v for i, v in enumerate(e)}
+        self._extents = np.array([positive_length(values, str(i), "box extents") for i in range(3)])
         self._half = 0.5 * self._extents
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Box:
         check_keys(params, cls.shape, {"extents"})
-        e = params["extents"]
-        if isinstance(e, (str, bytes, Mapping)) or not hasattr(e, "__len__") or len(e) != 3:
-            raise ObjectError("box params: 'extents' must be a list of 3 lengths [x, y, z] in metres")
-        values = {str(i): v for i, v in enumerate(e)}
-        sizes = [positive_length(values, str(i), "box extents") for i in range(3)]
-        return cls(sizes, pose)
+        return cls(params["extents"], pose)
 
     def to_params(self) -> dict[str, Any]:
         return {"extents": self._extents.tolist()}
@@ -140,13 +140,14 @@ class Cube(Box):
     shape = "cube"
 
     def __init__(self, size: float, pose: Any = None):
+        size = positive_length({"size": size}, "size", self.shape)
         super().__init__([size] * 3, pose)
-        self._size = float(size)
+        self._size = size
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Cube:
         check_keys(params, cls.shape, {"size"})
-        return cls(positive_length(params, "size", cls.shape), pose)
+        return cls(params["size"], pose)
 
     def to_params(self) -> dict[str, Any]:
         return {"size": self._size}
@@ -164,12 +165,12 @@ class Sphere(SolidObject):
 
     def __init__(self, radius: float, pose: Any = None):
         super().__init__(pose)
-        self._radius = float(radius)
+        self._radius = positive_length({"radius": radius}, "radius", self.shape)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Sphere:
         check_keys(params, cls.shape, {"radius"})
-        return cls(positive_length(params, "radius", cls.shape), pose)
+        return cls(params["radius"], pose)
 
     def to_params(self) -> dict[str, Any]:
         return {"radius": self._radius}
@@ -204,13 +205,14 @@ class Cylinder(SolidObject):
 
     def __init__(self, radius: float, height: float, pose: Any = None):
         super().__init__(pose)
-        self._radius = float(radius)
-        self._height = float(height)
+        given = {"radius": radius, "height": height}
+        self._radius = positive_length(given, "radius", self.shape)
+        self._height = positive_length(given, "height", self.shape)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Cylinder:
         check_keys(params, cls.shape, {"radius", "height"})
-        return cls(positive_length(params, "radius", cls.shape), positive_length(params, "height", cls.shape), pose)
+        return cls(params["radius"], params["height"], pose)
 
     def to_params(self) -> dict[str, Any]:
         return {"radius": self._radius, "height": self._height}
@@ -271,7 +273,12 @@ class Frustum(SolidObject):
 
     def __init__(self, bottom_radius: float, top_radius: float, height: float, pose: Any = None):
         super().__init__(pose)
-        self._r0, self._r1, self._height = float(bottom_radius), float(top_radius), float(height)
+        given = {"bottom_radius": bottom_radius, "top_radius": top_radius, "height": height}
+        self._r0 = positive_length(given, "bottom_radius", self.shape, allow_zero=True)
+        self._r1 = positive_length(given, "top_radius", self.shape, allow_zero=True)
+        self._height = positive_length(given, "height", self.shape)
+        if self._r0 == 0.0 and self._r1 == 0.0:
+            raise ObjectError("frustum params: bottom_radius and top_radius cannot both be 0")
         hz = 0.5 * self._height
         # Profile segments in the (r, z) half-plane: bottom cap, side, top cap (the axis
         # segment closing the polygon is not surface).
@@ -283,12 +290,7 @@ class Frustum(SolidObject):
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Frustum:
         check_keys(params, cls.shape, {"bottom_radius", "top_radius", "height"})
-        r0 = positive_length(params, "bottom_radius", cls.shape, allow_zero=True)
-        r1 = positive_length(params, "top_radius", cls.shape, allow_zero=True)
-        h = positive_length(params, "height", cls.shape)
-        if r0 == 0.0 and r1 == 0.0:
-            raise ObjectError("frustum params: bottom_radius and top_radius cannot both be 0")
-        return cls(r0, r1, h, pose)
+        return cls(params["bottom_radius"], params["top_radius"], params["height"], pose)
 
     def to_params(self) -> dict[str, Any]:
         return {"bottom_radius": self._r0, "top_radius": self._r1, "height": self._height}

@@ -415,6 +415,13 @@ def test_bad_points(points):
         Box([1, 1, 1]).visible_faces([0, float("inf"), 0])
 
 
+def test_constructors_validate_too():
+    for build in (lambda: Sphere(-1), lambda: Cube(float("nan")), lambda: Box([1, 2]), lambda: Cylinder(0.1, 0),
+                  lambda: Frustum(0, 0, 1), lambda: Sphere(0.1, np.diag([1, 1, 2, 1]))):
+        with pytest.raises(ObjectError):
+            build()
+
+
 def test_classes_are_what_make_object_returns():
     assert type(make_object("cube", {"size": 1})) is Cube
     assert type(make_object("composite", HEAD)) is Composite
