@@ -157,7 +157,8 @@ class TriangleProximity:
             points.append(pts.reshape(-1, 3))
             owner.append(np.repeat(ids, len(v)))
         self._sample_owner = np.concatenate(owner)
-        self._tree = cKDTree(np.concatenate(points))
+        # Small leaves: queries ask for few neighbours (measured ~25 % faster than 16).
+        self._tree = cKDTree(np.concatenate(points), leafsize=8)
         # Covering radius: every point of a triangle is this close to one of its samples.
         self._cover = float((reach / split).max()) * (1.0 + 1e-9)
         self.sample_count = len(self._sample_owner)
