@@ -33,6 +33,8 @@ class Composite(SolidObject):
     def __init__(self, parts: list[SolidObject], local_poses: list[np.ndarray], pose: Any = None):
         if not parts:
             raise ObjectError("composite params: 'parts' must not be empty")
+        if not all(isinstance(p, SolidObject) for p in parts) or len(local_poses) != len(parts):
+            raise ObjectError("composite needs one SolidObject and one local pose per part")
         super().__init__(pose)
         self._parts = list(parts)
         self._local_poses = [check_pose(p, f"composite part {i} pose") for i, p in enumerate(local_poses)]
@@ -123,6 +125,12 @@ class Composite(SolidObject):
             centres.append(c @ local[:3, :3].T + local[:3, 3])
             normals.append(n @ local[:3, :3].T)
         return np.concatenate(centres), np.concatenate(normals)
+
+    def visible_faces(self, viewpoint: Any, occlusion: bool = False) -> np.ndarray:
+        """The parts' visible_faces concatenated (face_parts() tells whose). ``occlusion``
+        is passed to each part (a mesh part hides its own faces); one part hiding another's
+        faces is not tested."""
+        return np.concatenate([p.visible_faces(viewpoint, occlusion) for p in self._parts])
 
     def face_parts(self) -> np.ndarray:
         """(m,) index of the part each face (of face_centers / visible_faces) belongs to."""
