@@ -71,11 +71,23 @@ class _HandShape:
 
     centres: np.ndarray  # (m, 3)
     radii: np.ndarray  # (m,)
-    grasp_point: np.ndarray  # (3,) where the object's centre goes before backing off
+    open_point: np.ndarray  # (3,) between the participating fingertips, hand open
+    closed_point: np.ndarray  # (3,) where those fingertips meet when the hand closes on nothing
+    aperture: float  # metres between the open fingertips
+    back: np.ndarray  # (3,) unit: the way the hand backs off to clear the object
+
+    def grasp_point(self, size: float) -> np.ndarray:
+        """Where the object's centre goes before backing off: between the meeting point
+        of the fingertips (tiny objects) and the middle of the open fingertips (objects
+        as wide as the opening)."""
+        f = min(1.0, max(0.0, size / self.aperture)) if self.aperture > 0 else 1.0
+        return self.closed_point + f * (self.open_point - self.closed_point)
 
 
 @lru_cache(maxsize=256)
 def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
+    from server.sensors import ClosingHand, close_hands
+
     strategy = get_strategy(strategy_name)
     q = preshape(model, side, strategy, model.rest_posture())
     f = forward_kinematics(model, q)
@@ -85,14 +97,30 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
     prefix = PREFIX[side]
     idx = [i for i, n in enumerate(model.sensor_names) if n.startswith(prefix) and n != prefix + "hand_center"]
     local = (spheres[idx, :3] - p) @ R  # into the hand-center frame
-    tips = [model.sensor_names.index(f"{prefix}{finger}_tip") for finger in strategy.fingers]
-    if strategy.palm:
-        grasp = np.array([0.12 * model.hand_length, 0.0, 0.0])
-    elif strategy_name == "disk":
-        grasp = np.array([0.30 * model.hand_length, 0.0, 0.0])
-    else:  # precision grips: the object's centre between the participating fingertips
-        grasp = ((spheres[tips, :3] - p) @ R).mean(axis=0)
-    return _HandShape(local, spheres[idx, 3].copy(), grasp)
+    L = model.hand_length
+    thumb_side = -1.0 if side == "right" else 1.0  # the thumb is on -Y (right) / +Y (left) of the frame
+    if strategy.palm:  # power grip: the object across the palm, toward the thumb
+        point = np.array([0.20 * L, 0.08 * L * thumb_side, 0.0])
+        return _HandShape(local, spheres[idx, 3].copy(), point, point, 0.0, np.array([0.0, 0.0, -1.0]))
+    if strategy_name == "disk":  # the disc under the middle of the spread fingers
+        point = np.array([0.30 * L, 0.0, 0.0])
+        return _HandShape(local, spheres[idx, 3].copy(), point, point, 0.0, np.array([0.0, 0.0, -1.0]))
+    # precision grips: close on nothing and see where the fingertips meet
+    closed = close_hands([ClosingHand(model, side, strategy, q)]).hands[0]
+    meet = [c.point for c in closed.contacts if c.target.startswith("sensor:") and c.finger in strategy.fingers]
+    # open: between the thumb tip and the nearest sensor of each other participating finger
+    thumb_tip = local[idx.index(model.sensor_names.index(prefix + "thumb_tip"))]
+    names = [model.sensor_names[i] for i in idx]
+    nearest = []
+    for finger in strategy.fingers:
+        if finger == "thumb":
+            continue
+        own = [k for k, n in enumerate(names) if n.startswith(f"{prefix}{finger}_")]
+        nearest.append(local[own[int(np.argmin(np.linalg.norm(local[own] - thumb_tip, axis=1)))]])
+    open_point = (thumb_tip + np.mean(nearest, axis=0)) / 2
+    aperture = float(np.linalg.norm(thumb_tip - np.mean(nearest, axis=0)))
+    closed_point = ((np.mean(meet, axis=0) - p) @ R) if meet else open_point
+    return _HandShape(local, spheres[idx, 3].copy(), open_point, closed_point, aperture, np.array([-1.0, 0.0, 0.0]))
 
 
 def _frame(x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -238,10 +266,11 @@ class FrameSearch:
         if not keep:
             return []
         Rs = np.array(keep)
-        origins = centre - Rs @ shape.grasp_point  # hand center when the grasp point is on the centre
+        origins = centre - Rs @ shape.grasp_point(decision.value)  # hand center with the grasp point on the centre
+        back = Rs @ shape.back  # (k, 3) world direction of backing off
         reach = obj.bounding_radius * 2 + self.model.hand_length
         # estimated cost at a retreat of about the object's size, refined after the search
-        est = origins - Rs[:, :, 2] * min(obj.bounding_radius, reach)
+        est = origins + back * min(obj.bounding_radius, reach)
         cost = np.linalg.norm(est - p_now, axis=1) + ROTATION_WEIGHT * _angles(Rs, R_now)
         thumb_dir = thumb_sign * Rs[:, :, 1]
         probe = centre + thumb_dir * obj.bounding_radius * 1.5
@@ -249,25 +278,26 @@ class FrameSearch:
         visible = np.einsum("ij,ij->i", eye - q.closest, q.normal) > 0
         order = np.lexsort((cost, ~visible))[:TOP_K]
         frames = []
-        retreats = self._retreat(obj, shape, Rs[order], origins[order], reach)
+        retreats = self._retreat(obj, shape, Rs[order], origins[order], back[order], reach)
         for i, retreat in zip(order, retreats):
             retreat = float(retreat)
             pose = np.eye(4)
             pose[:3, :3] = Rs[i]
-            pose[:3, 3] = origins[i] - Rs[i][:, 2] * retreat
+            pose[:3, 3] = origins[i] + back[i] * retreat
             true_cost = float(np.linalg.norm(pose[:3, 3] - p_now) + ROTATION_WEIGHT * _angles(Rs[i:i + 1], R_now)[0])
             frames.append(GraspFrame(side, pose, retreat, true_cost, bool(visible[i])))
         frames.sort(key=lambda fr: (not fr.thumb_visible, fr.cost))
         return frames
 
-    def _retreat(self, obj, shape: _HandShape, R: np.ndarray, origin: np.ndarray, reach: float) -> np.ndarray:
-        """Per candidate (k,): the smallest back-off along its -Z (palm normal) at which
+    def _retreat(self, obj, shape: _HandShape, R: np.ndarray, origin: np.ndarray, back: np.ndarray,
+                 reach: float) -> np.ndarray:
+        """Per candidate (k,): the smallest back-off along ``back`` (k, 3) at which
         none of the open hand's sensors touches the object. All candidates share each
         object query: a coarse scan, then bisection of the first free interval."""
         local = np.einsum("kij,mj->kmi", R, shape.centres)  # (k, m, 3) sensor offsets, world axes
 
         def colliding(ts: np.ndarray) -> np.ndarray:  # ts (k, s) -> (k, s) bool
-            pts = origin[:, None, None, :] + local[:, None, :, :] - ts[:, :, None, None] * R[:, None, None, :, 2]
+            pts = origin[:, None, None, :] + local[:, None, :, :] + ts[:, :, None, None] * back[:, None, None, :]
             d = obj.query(pts.reshape(-1, 3)).distance.reshape(ts.shape + (-1,))
             return np.any(d < shape.radii, axis=-1)
 

@@ -25,7 +25,8 @@ from typing import Sequence
 import numpy as np
 
 from server.errors import ServerError
-from server.kinematics import axis_rotations, forward_kinematics
+from server import hand_kernel
+from server.kinematics import forward_kinematics
 from server.model import FINGER_NAMES, PREFIX, ActorModel
 from server.strategies import Strategy, closing_rates
 
@@ -34,7 +35,7 @@ TOUCH_DISTANCE = 0.5e-3
 #: No sensor may end deeper than this inside anything (metres).
 PENETRATION_TOLERANCE = 0.5e-3
 #: Closing parameter per step (the strategy's rates are per unit of it).
-STEP = 1.0 / 30.0
+STEP = 1.0 / 15.0
 MAX_STEPS = 400
 SUBDIVISIONS = 8
 
@@ -46,15 +47,13 @@ class SensorError(ServerError):
 @dataclass(frozen=True, eq=False)
 class HandKinematics:
     """FK of one hand's subtree relative to its wrist frame (the arm is still while
-    the fingers close). Joints are grouped by depth below the wrist for batching."""
+    the fingers close); parents come before children."""
 
     joints: np.ndarray  # (h,) model joint indices, parents before children
     parent: np.ndarray  # (h,) index into ``joints`` or -1 for the wrist
     offsets: np.ndarray  # (h, 3)
-    skew: np.ndarray  # (h, 3, 3)
-    skew2: np.ndarray
+    axes: np.ndarray  # (h, 3)
     dof: np.ndarray  # (h,) model DOF index or -1
-    levels: tuple[np.ndarray, ...]
     sensors: np.ndarray  # (m,) model sensor indices carried by the hand subtree or the wrist
     sensor_joint: np.ndarray  # (m,) index into ``joints``, or -1 for the wrist
     sensor_offset: np.ndarray  # (m, 3)
@@ -76,43 +75,20 @@ def hand_kinematics(model: ActorModel, side: str) -> HandKinematics:
             joints.append(j)
     joints = np.array(joints)
     parent = np.array([inside[int(model.joint_parent[j])] for j in joints])
-    depth = np.zeros(len(joints), int)
-    for i, p in enumerate(parent):
-        depth[i] = 0 if p < 0 else depth[p] + 1
-    a = model.joint_axis[joints]
-    K = np.zeros((len(a), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
     prefix = PREFIX[side]
     sensors = np.array([i for i, n in enumerate(model.sensor_names)
                         if n.startswith(prefix) and int(model.sensor_joint[i]) in inside and n != prefix + "hand_center"])
     return HandKinematics(
-        joints, parent, model.joint_offset[joints].copy(), K, K @ K, model.joint_dof[joints].copy(),
-        tuple(np.flatnonzero(depth == d) for d in range(depth.max() + 1)), sensors,
+        joints, parent, model.joint_offset[joints].copy(), model.joint_axis[joints].copy(),
+        model.joint_dof[joints].copy(), sensors,
         np.array([inside[int(model.sensor_joint[s])] for s in sensors]),
         model.sensor_offset[sensors].copy(), model.sensor_radius[sensors].copy(), wrist)
 
 
 def hand_sensor_centres(hk: HandKinematics, q_deg: np.ndarray, wrist_R: np.ndarray, wrist_p: np.ndarray) -> np.ndarray:
-    """(B, m, 3) world centres of the hand's sensors for postures q_deg (B, n)."""
-    B = q_deg.shape[0]
-    angles = np.where(hk.dof >= 0, np.radians(q_deg[:, np.maximum(hk.dof, 0)]), 0.0)
-    local = axis_rotations(hk.skew, hk.skew2, angles)  # (B, h, 3, 3)
-    h = len(hk.joints)
-    R = np.empty((B, h, 3, 3))
-    p = np.empty((B, h, 3))
-    for level in hk.levels:
-        par = hk.parent[level]
-        root = par < 0
-        pr = np.where(root[None, :, None, None], wrist_R[None, None], R[:, np.maximum(par, 0)])
-        pp = np.where(root[None, :, None], wrist_p[None, None], p[:, np.maximum(par, 0)])
-        R[:, level] = pr @ local[:, level]
-        p[:, level] = pp + (pr @ hk.offsets[level][:, :, None])[..., 0]
-    sj = hk.sensor_joint
-    on_wrist = sj < 0
-    SR = np.where(on_wrist[None, :, None, None], wrist_R[None, None], R[:, np.maximum(sj, 0)])
-    SP = np.where(on_wrist[None, :, None], wrist_p[None, None], p[:, np.maximum(sj, 0)])
-    return SP + (SR @ hk.sensor_offset[:, :, None])[..., 0]
+    """(B, m, 3) world centres of the hand's sensors for postures q_deg (B, n) degrees."""
+    return hand_kernel.sensor_centres(hk.parent, hk.offsets, hk.axes, hk.dof, np.radians(q_deg),
+                                      wrist_R, wrist_p, hk.sensor_joint, hk.sensor_offset)
 
 
 @dataclass(frozen=True)
@@ -170,6 +146,13 @@ class ClosingResult:
     hands: tuple[HandResult, ...]
     steps: int
     complete: bool  # every closing DOF blocked or at its limit
+
+
+_FINGERS = ("thumb",) + FINGER_NAMES + ("palm",)
+_FINGER_INDEX = np.vectorize({f: i for i, f in enumerate(_FINGERS)}.get, otypes=[int])
+_NEIGHBOURS = np.zeros((len(_FINGERS), len(_FINGERS)), bool)
+for _a, _b in (("index", "middle"), ("middle", "ring"), ("ring", "pinky")):
+    _NEIGHBOURS[_FINGERS.index(_a), _FINGERS.index(_b)] = _NEIGHBOURS[_FINGERS.index(_b), _FINGERS.index(_a)] = True
 
 
 def _finger_of(name: str) -> str:
@@ -267,8 +250,10 @@ def close_hands(hands: Sequence[ClosingHand], objects: Sequence = (), object_nam
 
 
 def _sensor_pairs(work: list[_Hand]) -> dict[tuple[int, int], np.ndarray]:
-    """Sensor pairs to test: across hands all of them; within a hand, different fingers
-    (and fingers vs palm), except pairs already overlapping at the start."""
+    """Sensor pairs to test: across hands all of them; within a hand, the thumb against
+    the fingers, fingers against the palm and against non-neighbouring fingers, except
+    pairs already overlapping at the start. Neighbouring fingers slide along each other
+    as they flex (their sensors are ~1 mm apart at rest) and must not stop each other."""
     out = {}
     start = [h.centres(h.q[None])[0] for h in work]
     for a in range(len(work)):
@@ -277,8 +262,12 @@ def _sensor_pairs(work: list[_Hand]) -> dict[tuple[int, int], np.ndarray]:
             d = np.linalg.norm(start[a][:, None] - start[b][None], axis=-1)
             touching = d < ha.radius[:, None] + hb.radius[None] + TOUCH_DISTANCE
             if a == b:
-                mask = (ha.finger[:, None] != hb.finger[None]) & ~touching
+                mask = (ha.finger[:, None] != hb.finger[None]) & ~touching & ~_NEIGHBOURS[
+                    _FINGER_INDEX(ha.finger)[:, None], _FINGER_INDEX(hb.finger)[None]]
                 mask &= ~((ha.finger[:, None] == "palm") & (hb.finger[None] == "palm"))
+                # the thumb's metacarpal lies on the thenar eminence: never a contact
+                base = np.array([n.endswith(("_metacarpal_mid", "_thumb_mcp")) for n in ha.names])
+                mask &= ~((base[:, None] & (hb.finger[None] == "palm")) | ((ha.finger[:, None] == "palm") & base[None]))
                 mask = np.triu(mask, 1)
             else:
                 mask = ~touching if _same_actor(ha, hb) else np.ones_like(touching)
@@ -331,21 +320,13 @@ def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
         if not mask.any():
             continue
         sym = mask | mask.T if a == b else mask
-        diff = centres[a][:, :, None, :] - centres[b][:, None, :, :]  # (k, ma, mb, 3)
-        dist = np.linalg.norm(diff, axis=-1)
-        G = np.where(sym[None], dist - work[a].radius[None, :, None] - work[b].radius[None, None, :], np.inf)
-        for side, other, axis in ((a, b, 2), (b, a, 1)):
-            if side == b and a == b:
-                break  # the symmetric matrix already covered both roles
-            j = np.argmin(G, axis=axis)  # (k, m_side): the closest sensor of the other hand
-            g = np.min(G, axis=axis)
+        ga, pa, gb, pb = hand_kernel.pair_gaps(centres[a], work[a].radius, centres[b], work[b].radius, sym)
+        roles = ((a, b, ga, pa),) if a == b else ((a, b, ga, pa), (b, a, gb, pb))
+        for side, other, g, partner in roles:
+            j = np.maximum(partner, 0)
             t = np.arange(k)[:, None]
-            s_idx = np.arange(G.shape[3 - axis])[None, :]
-            if axis == 2:
-                d_vec, dd = diff[t, s_idx, j], dist[t, s_idx, j]
-            else:
-                d_vec, dd = -diff[t, j, s_idx], dist[t, j, s_idx]
-            u = d_vec / np.maximum(dd, 1e-12)[..., None]  # from the other sensor toward this one
+            d_vec = centres[side] - centres[other][t, j]
+            u = d_vec / np.maximum(np.linalg.norm(d_vec, axis=-1), 1e-12)[..., None]  # from the partner toward us
             contact = centres[other][t, j] + u * work[other].radius[j][..., None]
             offer(side, g, 1_000_000 * (other + 1) + j, contact, u)
 

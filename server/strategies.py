@@ -52,7 +52,7 @@ def _finger_rates(fingers, fl1=1.0, fl2=1.0, fl3=0.8) -> dict[str, float]:
 #: Precision grips push the thumb toward the fingers with its first (carpometacarpal)
 #: flexion and keep its distal joints nearly straight; power grips curl it.
 _THUMB_PRECISION = {"thumb_fl1": 1.0, "thumb_fl2": 0.35, "thumb_fl3": 0.2}
-_THUMB_POWER = {"thumb_fl1": 0.9, "thumb_fl2": 1.0, "thumb_fl3": 0.8}
+_THUMB_POWER = {"thumb_fl1": 1.0, "thumb_fl2": 0.6, "thumb_fl3": 0.5}
 #: Fingers that take no part are curled into the palm, out of the object's way.
 _TUCK = {"fl1": -90.0, "fl2": -100.0, "fl3": -60.0}
 
@@ -75,10 +75,10 @@ STRATEGIES: dict[str, Strategy] = {
         description="thumb, index and middle fingertips around a small round object"),
     "lateral": Strategy(
         "lateral", ("thumb", "index"),
-        MappingProxyType({"thumb_pivot": -20.0, "thumb_abduct": 25.0, "index_fl1": -20.0, "index_fl2": -30.0,
-                          **_tucked("middle", "ring", "pinky")}),
-        MappingProxyType({"index_fl1": 0.6, "index_fl2": 0.5, "index_fl3": 0.4, "thumb_abduct": 0.6,
-                          **_THUMB_PRECISION}),
+        MappingProxyType({"thumb_pivot": -10.0, "thumb_abduct": 0.0, "index_fl1": -45.0, "index_fl2": -60.0,
+                          "index_fl3": -20.0, **_tucked("middle", "ring", "pinky")}),
+        MappingProxyType({"index_fl1": 0.3, "index_fl2": 0.2, "index_fl3": 0.2,
+                          "thumb_fl1": 1.0, "thumb_fl2": 0.6, "thumb_fl3": 0.4}),
         description="thumb pad against the side of the index"),
     "wrap": Strategy(
         "wrap", ALL_FINGERS,
