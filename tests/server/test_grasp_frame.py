@@ -49,7 +49,8 @@ def test_frame_clears_the_object_and_sits_at_its_border(model, search, shape, pa
         assert clearance.min() >= 0.0  # the open hand does not collide
         # and it is as close as the search allows: 1 mm further in, it would collide
         closer = fr.pose.copy()
-        closer[:3, 3] += fr.pose[:3, 2] * 0.0015
+        back = fr.pose[:3, :3] @ hand_shape(model, fr.side, decision.strategy).back
+        closer[:3, 3] -= back * 0.0015
         moved = type(fr)(fr.side, closer, fr.retreat, fr.cost, fr.thumb_visible)
         if fr.retreat > 0:
             assert open_hand_clearance(model, obj, moved, decision.strategy).min() < 0
@@ -79,14 +80,13 @@ def test_two_hands_on_opposite_sides(model, search):
 
 def test_large_sphere_frame_ends_near_the_surface(model, search):
     obj = make_object("sphere", {"radius": 0.20}, at(0.5, 0.0, 1.0))
-    frames = search.plan(obj, decide(obj, HandMeasures.from_model(model)), model.rest_posture())
-    # the open hand's straight fingers touch first: the palm stops at most at the
-    # sagitta of a finger-long chord away from the surface
-    reach = 0.65 * model.hand_length
-    sagitta = 0.20 - np.sqrt(0.20**2 - reach**2)
+    decision = decide(obj, HandMeasures.from_model(model))
+    frames = search.plan(obj, decision, model.rest_posture())
     for fr in frames:
+        clearance = open_hand_clearance(model, obj, fr, decision.strategy)
+        assert 0 <= clearance.min() < 1.5e-3  # the open hand rests on the surface
         gap = np.linalg.norm(fr.pose[:3, 3] - obj.center) - 0.20
-        assert 0 <= gap < sagitta + 0.01
+        assert 0 <= gap < 0.5 * model.hand_length  # the palm within reach of the surface
 
 
 def test_thumb_on_a_visible_face(model, search):
