@@ -82,8 +82,11 @@ STRATEGIES: dict[str, Strategy] = {
         description="thumb pad against the side of the index"),
     "wrap": Strategy(
         "wrap", ALL_FINGERS,
-        MappingProxyType({"thumb_pivot": -45.0, "thumb_abduct": -15.0}),
-        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 1.0, 0.8), **_THUMB_POWER, "metacarpus": 0.5}),
+        # the thumb starts open, in the palm plane, so the palm can reach the object;
+        # it opposes while it closes
+        MappingProxyType({"thumb_pivot": -5.0, "thumb_abduct": 15.0}),
+        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 1.0, 0.8), **_THUMB_POWER, "thumb_pivot": 0.8,
+                          "metacarpus": 0.5}),
         palm=True, description="all fingers and the palm around the object"),
     "disk": Strategy(
         "disk", ALL_FINGERS,
