@@ -75,9 +75,11 @@ STRATEGIES: dict[str, Strategy] = {
         description="thumb, index and middle fingertips around a small round object"),
     "lateral": Strategy(
         "lateral", ("thumb", "index"),
-        MappingProxyType({"thumb_pivot": -10.0, "thumb_abduct": 0.0, "index_fl1": -45.0, "index_fl2": -60.0,
-                          "index_fl3": -20.0, **_tucked("middle", "ring", "pinky")}),
-        MappingProxyType({"index_fl1": 0.3, "index_fl2": 0.2, "index_fl3": 0.2,
+        # the web between thumb and index wide open; the object sits in it and the
+        # thumb pad presses it against the radial side of the index
+        MappingProxyType({"thumb_pivot": 0.0, "thumb_abduct": 0.0, "thumb_fl1": 10.0, "index_fl1": -15.0,
+                          "index_pivot": -10.0, **_tucked("middle", "ring", "pinky")}),
+        MappingProxyType({"index_fl1": 0.3, "index_fl2": 0.3, "index_fl3": 0.3,
                           "thumb_fl1": 1.0, "thumb_fl2": 0.6, "thumb_fl3": 0.4}),
         description="thumb pad against the side of the index"),
     "wrap": Strategy(
