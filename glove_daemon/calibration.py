@@ -30,7 +30,9 @@ File format (TOML; every section and key optional, docs/glove_daemon.md)::
 from __future__ import annotations
 
 import math
+import struct
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -43,6 +45,9 @@ from glove_daemon.profiles import LENGTH_UNITS, DeviceProfile
 __all__ = ["Calibration", "PalmSample", "default_calibration", "load_calibration", "format_calibration",
            "calibration_from_captures", "rotation_from_angles", "angles_from_rotation",
            "rotation_from_quaternion"]
+
+
+_F4X16 = struct.Struct("<16f")
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,23 +140,27 @@ class Calibration:
         if (not np.allclose(rot @ rot.T, np.eye(3), atol=1e-5)
                 or not np.allclose(self.tracker_to_actor[3], [0, 0, 0, 1])):
             raise CalibrationError("tracker.transform must be a rigid 4x4 transform (rotation + translation)")
-        # Precomputed for the per-frame path (it runs cold, once per report).
-        object.__setattr__(self, "_scale", _frozen(90.0 / (self.closed - self.open), (10,)))
-        object.__setattr__(self, "_index", np.array(self.channels, dtype=np.intp))
-        object.__setattr__(self, "_fixed", np.concatenate([self.fixed_position, self.fixed_angles]).astype(np.float32))
+        # Precomputed for the per-frame path, which runs cold (once per report, the CPU
+        # idle in between): plain Python floats beat numpy's per-call overhead on 10 values.
+        object.__setattr__(self, "_terms", tuple(
+            (c, float(o), 90.0 / (float(k) - float(o)))
+            for c, o, k in zip(self.channels, self.open.tolist(), self.closed.tolist())))
+        object.__setattr__(self, "_fixed", tuple(self.fixed_position.tolist() + self.fixed_angles.tolist()))
 
-    _scale: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
-    _index: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
-    _fixed: np.ndarray = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+    _terms: tuple = field(default=(), init=False, repr=False, compare=False)
+    _fixed: tuple = field(default=(), init=False, repr=False, compare=False)
 
-    def flexion(self, raw: np.ndarray) -> np.ndarray:
+    def flexion_list(self, raw: Sequence[float]) -> list[float]:
+        """The 10 flexions in degrees, [0, 90], as Python floats (raw: (n,) channels)."""
+        out = []
+        for c, o, s in self._terms:
+            v = (raw[c] - o) * s
+            out.append(0.0 if v < 0.0 else 90.0 if v > 90.0 else float(v))
+        return out
+
+    def flexion(self, raw: Sequence[float]) -> np.ndarray:
         """(10,) degrees in [0, 90] from a reading's raw channels (n,)."""
-        x = np.asarray(raw, dtype=np.float64).take(self._index)
-        x -= self.open
-        x *= self._scale
-        np.minimum(x, 90.0, out=x)
-        np.maximum(x, 0.0, out=x)
-        return x
+        return np.array(self.flexion_list(raw))
 
     def palm(self, sample: PalmSample) -> np.ndarray:
         """(6,) x, y, z (metres, actor frame) and azimuth, elevation, roll (degrees)."""
@@ -161,15 +170,18 @@ class Calibration:
         angles = angles_from_rotation(t[:3, :3] @ sample.rotation)
         return np.concatenate([position, angles])
 
-    def frame(self, raw: np.ndarray, palm: PalmSample | None) -> tuple[np.ndarray, bool]:
-        """The (16,) float32 frame and ``tracked`` (True when ``palm`` was given)."""
-        out = np.empty(16, dtype=np.float32)
-        out[:10] = self.flexion(raw)
+    def frame_bytes(self, raw: Sequence[float], palm: PalmSample | None) -> tuple[bytes, bool]:
+        """The frame as 64 bytes of little-endian float32 (the wire form of ``values``)
+        and ``tracked`` (True when ``palm`` was given)."""
+        flex = self.flexion_list(raw)
         if palm is None:
-            out[10:] = self._fixed
-            return out, False
-        out[10:] = self.palm(palm)
-        return out, True
+            return _F4X16.pack(*flex, *self._fixed), False
+        return _F4X16.pack(*flex, *self.palm(palm).tolist()), True
+
+    def frame(self, raw: Sequence[float], palm: PalmSample | None) -> tuple[np.ndarray, bool]:
+        """The (16,) float32 frame and ``tracked`` (True when ``palm`` was given)."""
+        data, tracked = self.frame_bytes(raw, palm)
+        return np.frombuffer(data, dtype="<f4"), tracked
 
 
 def default_calibration(glove: DeviceProfile, tracker: DeviceProfile | None = None) -> Calibration:

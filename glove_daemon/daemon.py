@@ -178,25 +178,32 @@ class GloveDaemon:
     def publish_reading(self, reading: Reading) -> None:
         """Calibrate one reading and publish it as the next frame."""
         if reading.frame is not None:
-            values, tracked = reading.frame, reading.tracked
+            values, tracked = np.asarray(reading.frame, dtype="<f4").tobytes(), reading.tracked
         else:
-            values, tracked = self.calibration.frame(reading.channels, self._palm_for(reading))
-        if not np.all(np.isfinite(values)):
-            # Cannot happen with validated reports; kept as a guard so a bad frame is
-            # dropped and counted rather than refused by the protocol at send time.
-            self.stats["frames_non_finite"] += 1
-            return
+            # 64 bytes of f4: the protocol's fast path for hand values.
+            values, tracked = self.calibration.frame_bytes(reading.channels, self._palm_for(reading))
         protocol = self._protocol
-        hand = protocol.Hand(glove=self.name, session=self.session, seq=self.seq,
-                             t_capture_ns=reading.t_capture_ns, t_send_ns=time.time_ns(),
-                             tracked=bool(tracked), values=values)
+        try:
+            hand = protocol.Hand(glove=self.name, session=self.session, seq=self.seq,
+                                 t_capture_ns=reading.t_capture_ns, t_send_ns=time.time_ns(),
+                                 tracked=bool(tracked), values=values)
+        except protocol.ProtocolError as exc:
+            # Cannot happen with validated reports (finite, in range); a guard so a bad
+            # frame is dropped and counted, never a crash.
+            self.stats["frames_invalid"] += 1
+            log.warning("dropped a frame the protocol refused: %s", exc)
+            return
         frames = protocol.encode(hand)
         self.send(frames)
         self.seq += 1
         self.stats["frames"] += 1
         if self.record is not None:
-            self.record.write(frames[1])
-            self.record.flush()
+            try:
+                self.record.write(frames[1])
+                self.record.flush()
+            except OSError as exc:
+                log.error("recording stopped: cannot write (%s); still publishing", exc)
+                self.record = None
 
     def run(self) -> None:
         """Publish until ``stop`` is set (or a replay ends). Never raises for device

@@ -21,6 +21,7 @@ import os
 import select
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,14 +55,15 @@ class Reading:
 
     Attributes:
         t_capture_ns: ``time.time_ns()`` when the report's first byte was read.
-        channels: (n,) raw glove channels in device units (None for a tracker).
+        channels: (n,) raw glove channels in device units, a sequence of floats
+            (tuple or array; None for a tracker).
         palm: palm position and orientation in the device's units, or None.
         frame: (16,) float32 already-calibrated values (replay only), else None.
         tracked: with ``frame``: whether the recorded frame was tracked.
     """
 
     t_capture_ns: int
-    channels: np.ndarray | None = None
+    channels: Sequence[float] | None = None
     palm: PalmSample | None = None
     frame: np.ndarray | None = None
     tracked: bool = False
@@ -193,7 +195,7 @@ class SerialDriver(Driver):
         return data
 
     def _reading(self, report: Report) -> Reading:
-        return Reading(report.t_capture_ns, channels=np.asarray(report.values))
+        return Reading(report.t_capture_ns, channels=report.values)
 
     def close(self) -> None:
         ser, self._serial = self._serial, None
