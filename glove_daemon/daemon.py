@@ -23,6 +23,7 @@ Robustness:
 from __future__ import annotations
 
 import ipaddress
+import json
 import logging
 import threading
 import time
@@ -157,6 +158,8 @@ class GloveDaemon:
         self.session = uuid.uuid4().hex
         self.seq = 0
         self.stats: Counter[str] = Counter()
+        self.supervisor: DeviceSupervisor | None = None
+        self.tracker_supervisor: DeviceSupervisor | None = None
         self._palm: tuple[PalmSample, float] | None = None  # newest tracker sample, monotonic time
         self.stop = threading.Event()
         protocol.Hand(glove=name, session=self.session, seq=0, t_capture_ns=0, t_send_ns=0,
@@ -211,9 +214,9 @@ class GloveDaemon:
         log.info("glove %r session %s", self.name, self.session)
         tracker_thread = None
         if self.tracker is not None:
-            tracker_sup = DeviceSupervisor(self.tracker, "tracker", self.stop, self._on_tracker,
-                                           self.warn_interval_s)
-            tracker_thread = threading.Thread(target=tracker_sup.run, name="tracker", daemon=True)
+            self.tracker_supervisor = DeviceSupervisor(self.tracker, "tracker", self.stop, self._on_tracker,
+                                                       self.warn_interval_s)
+            tracker_thread = threading.Thread(target=self.tracker_supervisor.run, name="tracker", daemon=True)
             tracker_thread.start()
         self.supervisor = DeviceSupervisor(self.glove, "glove", self.stop, self.publish_reading,
                                            self.warn_interval_s)
@@ -225,8 +228,20 @@ class GloveDaemon:
                 tracker_thread.join(timeout=2.0)
         if self.glove.finished:
             log.info("replay finished after %d frames", self.seq)
-        log.info("published %d frames in session %s; rejects: %s", self.seq, self.session,
-                 dict(self.glove.rejects) or "none")
+        log.info("stats %s", json.dumps(self.summary(), sort_keys=True))
+
+    def summary(self) -> dict[str, Any]:
+        """Counters for logs and stress scripts: frames, rejects by reason, reconnects."""
+        out: dict[str, Any] = {"session": self.session, "frames": self.seq, **self.stats}
+        for role, driver, sup in (("glove", self.glove, self.supervisor),
+                                  ("tracker", self.tracker, self.tracker_supervisor)):
+            if driver is None:
+                continue
+            out[f"{role}_rejects"] = dict(driver.rejects)
+            if sup is not None:
+                out[f"{role}_connections"] = sup.connections
+                out[f"{role}_disconnections"] = sup.disconnections
+        return out
 
 
 def check_bind(endpoint: str, insecure: bool, keys: str | None = None) -> None:

@@ -110,6 +110,8 @@ def run_daemon(args: argparse.Namespace) -> int:
     glove = _driver(args.device, "glove")
     tracker = _driver(args.tracker, "tracker") if args.tracker else None
     tracker_profile = tracker.profile if tracker is not None else None
+    if args.calibration and glove.spec.scheme == "replay":
+        logging.getLogger("glove_daemon").warning("--calibration ignored: a replay holds calibrated frames")
     try:
         check_bind(args.bind, args.insecure)
         if args.calibration:

@@ -8,6 +8,7 @@ DEVICES.md mapping written out independently of the library.
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -16,6 +17,7 @@ import time
 import numpy as np
 import pytest
 
+from glove_daemon import device_bytes
 from glove_daemon.drivers import read_recording
 from glove_daemon.emulators import make_emulator
 from glove_daemon.motion import reach_grasp_release
@@ -117,8 +119,13 @@ def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
         sub.wait_first(15)
         time.sleep(0.3)  # let the tracker connect
         got = sub.collect(20, timeout=10)
-        d.terminate()
         tracker_sent = list(tracker.sent)
+        tracker.unplug()
+        time.sleep(0.5)  # > --tracker-stale (0.25 s)
+        sub.collect(1000, timeout=0.05)  # drop frames already in flight
+        after_unplug = [h for h, _ in sub.collect(10, timeout=5)]
+        d.terminate()
+        log = d.log()
     hands = [h for h, _ in got]
     assert len(hands) == 20 and all(h.tracked for h in hands), d.log()
     candidates = []
@@ -130,6 +137,10 @@ def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
     for h in hands:
         err = np.abs(candidates - h.values[10:]).max(axis=1)
         assert err.min() < 1e-3, (h.values[10:], candidates[err.argmin()])
+    assert after_unplug, log
+    # Tracker gone: the glove keeps going with the fixed pose, never a stale position.
+    assert all(not h.tracked and h.values[10:].tolist() == [0.0] * 6 for h in after_unplug)
+    assert "tracker" in log and "lost" in log
 
 
 def test_unplug_publishes_nothing_then_resumes(tmp_path, free_tcp_port):
@@ -288,3 +299,31 @@ def test_cli_emulator_process_drives_the_daemon(free_tcp_port):
         if emu.poll() is None:
             emu.kill()
             emu.wait()
+
+
+def test_garbage_on_the_line_is_counted_and_never_published(free_tcp_port):
+    import random
+
+    rng = random.Random(7)
+    with make_emulator("5dt16", rate=50) as em, \
+            Daemon("--device", f"5dt16:{em.port}", "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, \
+            Subscriber(free_tcp_port) as sub:
+        sub.wait_first(15)
+        injected = 0
+        got = []
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:
+            junk = bytes(rng.randrange(256) for _ in range(rng.randint(1, 60)))
+            em.inject(junk + device_bytes.fivedt16_data([4095] * 16)[:rng.randint(1, 35)])  # + a truncated packet
+            injected += 1
+            got += sub.collect(100, timeout=0.02)
+        got += sub.collect(100, timeout=0.3)
+        rc = d.terminate()
+        sent = list(em.sent)
+        log = d.log()
+    assert rc == 0 and injected > 20
+    assert len(got) > 30, log
+    check_stream(got, sent, lambda raw: expected_flex("5dt16", raw))
+    assert "rejected input" in log
+    stats = json.loads(log.rsplit("stats ", 1)[1].splitlines()[0])
+    assert stats["frames"] >= len(got) and stats["glove_rejects"]["garbage_bytes"] > 0
