@@ -102,7 +102,7 @@ def measure(device: str, rate: float, frames: int, timeout: float, relay: bool) 
         sub.close()
         ctx.term()
         em.stop()
-    sent = list(em.sent)
+    sent = em.sent_reports()
     firsts = [s.t_first_ns for s in sent]
     lat, inside, transport = [], [], []
     for t_capture, t_send, t_recv in got:

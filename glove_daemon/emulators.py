@@ -177,6 +177,8 @@ class Emulator:
                 next_due = time.monotonic()
                 continue
             now = time.monotonic()
+            if not self.streaming:
+                next_due = now  # streaming starts on the command, not with a catch-up burst
             timeout = max(0.0, next_due - now) if self.streaming else 0.02
             try:
                 ready, _, _ = select.select([master], [], [], min(timeout, 0.05))
@@ -212,6 +214,12 @@ class Emulator:
         if n < len(data):
             self.dropped += 1  # a truncated report, exactly what a real overflow gives
         return True
+
+    def sent_reports(self) -> list[SentReport]:
+        """A consistent copy of ``sent``: a report being written right now is either
+        complete in it or absent (reports are written and recorded under the lock)."""
+        with self._lock:
+            return list(self.sent)
 
     def inject(self, data: bytes) -> None:
         """Write raw bytes now, between two reports (noise, another baud rate…)."""

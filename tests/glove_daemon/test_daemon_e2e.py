@@ -71,7 +71,7 @@ def test_daemon_publishes_each_emulated_glove(device, spec_suffix, kwargs, free_
                    "--name", "left") as d, Subscriber(free_tcp_port) as sub:
         got = sub.collect(25, timeout=15)
         rc = d.terminate()
-        sent = list(em.sent)
+        sent = em.sent_reports()
     assert rc == 0, d.log()
     assert len(got) == 25, d.log()
     hands = check_stream(got, sent, lambda raw: expected_flex(device, raw), name="left")
@@ -93,7 +93,7 @@ def test_calibration_file_changes_values_and_fixed_pose(tmp_path, free_tcp_port)
                    "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, Subscriber(free_tcp_port) as sub:
         got = sub.collect(20, timeout=15)
         d.terminate()
-        sent = list(em.sent)
+        sent = em.sent_reports()
     assert len(got) == 20, d.log()
     hands = check_stream(got, sent, lambda raw: expected_flex("5dt16", raw, open_, closed, channels))
     for h in hands:
@@ -118,8 +118,9 @@ def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
                    "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, Subscriber(free_tcp_port) as sub:
         sub.wait_first(15)
         time.sleep(0.3)  # let the tracker connect
+        sub.collect(1000, timeout=0.05)  # drop frames queued meanwhile (some predate the tracker)
         got = sub.collect(20, timeout=10)
-        tracker_sent = list(tracker.sent)
+        tracker_sent = tracker.sent_reports()
         tracker.unplug()
         time.sleep(0.5)  # > --tracker-stale (0.25 s)
         sub.collect(1000, timeout=0.05)  # drop frames already in flight
@@ -269,7 +270,7 @@ def test_text_glove_with_its_own_palm_values_is_tracked(free_tcp_port):
             Subscriber(free_tcp_port) as sub:
         got = sub.collect(15, timeout=15)
         d.terminate()
-        sent = list(em.sent)
+        sent = em.sent_reports()
     assert len(got) == 15, d.log()
     hands = check_stream(got, sent, lambda raw: expected_flex("text", raw[:10]))
     # Palm values as printed on the line (metres, degrees), flexions calibrated.
@@ -319,7 +320,7 @@ def test_garbage_on_the_line_is_counted_and_never_published(free_tcp_port):
             got += sub.collect(100, timeout=0.02)
         got += sub.collect(100, timeout=0.3)
         rc = d.terminate()
-        sent = list(em.sent)
+        sent = em.sent_reports()
         log = d.log()
     assert rc == 0 and injected > 20
     assert len(got) > 30, log

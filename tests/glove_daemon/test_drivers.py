@@ -48,7 +48,7 @@ def test_driver_reads_what_the_emulator_sent(device, spec, kwargs):
             got = read_for(driver, 0.6, limit=25)
         finally:
             driver.close()
-        sent = list(em.sent)
+        sent = em.sent_reports()
     assert len(got) >= 15
     # Consecutive, in order, exactly the bytes' values; nothing rejected except the
     # line a text glove was in the middle of when the port opened.
@@ -68,7 +68,7 @@ def test_fastrak_driver_gives_palm_samples():
         finally:
             driver.close()
         assert em.commands.startswith(b"cUfO1,2,11,0\r")
-        sent = [s.values for s in em.sent]
+        sent = [s.values for s in em.sent_reports()]
     assert len(got) >= 10
     positions = {tuple(np.float32(v) for v in s[:3]) for s in sent}
     for r in got:
@@ -113,7 +113,7 @@ def test_garbage_injected_between_reports_is_counted_not_published():
             got = read_for(driver, 0.3)
         finally:
             driver.close()
-        sent = {s.values for s in em.sent}
+        sent = {s.values for s in em.sent_reports()}
     assert got and all(_values(r) in sent for r in got)
     assert driver.rejects["garbage_bytes"] > 0
 
