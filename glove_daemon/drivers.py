@@ -456,12 +456,18 @@ class ReplayDriver(Driver):
         self._i = 0
         self._t0 = 0.0
 
-    def open(self) -> None:
+    def load(self) -> int:
+        """Read the recording now (the daemon does, to fail fast on a bad file); the
+        number of frames. RecordingError if the file is unusable."""
         if not self._frames:
-            try:
-                self._frames = read_recording(self.spec.path)
-            except RecordingError as exc:
-                raise DeviceUnavailable(str(exc)) from None
+            self._frames = read_recording(self.spec.path)
+        return len(self._frames)
+
+    def open(self) -> None:
+        try:
+            self.load()
+        except RecordingError as exc:
+            raise DeviceUnavailable(str(exc)) from None
         self._i = 0
         self._t0 = time.monotonic() + self.delay
 

@@ -110,8 +110,13 @@ def run_daemon(args: argparse.Namespace) -> int:
     glove = _driver(args.device, "glove")
     tracker = _driver(args.tracker, "tracker") if args.tracker else None
     tracker_profile = tracker.profile if tracker is not None else None
-    if args.calibration and glove.spec.scheme == "replay":
-        logging.getLogger("glove_daemon").warning("--calibration ignored: a replay holds calibrated frames")
+    if glove.spec.scheme == "replay":
+        if args.calibration:
+            logging.getLogger("glove_daemon").warning("--calibration ignored: a replay holds calibrated frames")
+        try:
+            glove.load()  # a missing or broken file is a user error, not a device to wait for
+        except GloveDaemonError as exc:
+            raise CliError(str(exc)) from None
     try:
         check_bind(args.bind, args.insecure)
         if args.calibration:

@@ -109,6 +109,12 @@ def test_bad_calibration_file_is_one_line_error(tmp_path, run_cli):
     assert "open must be numbers of shape (10,)" in result.stderr and "Traceback" not in result.stderr
 
 
+def test_replay_of_a_missing_file_is_one_line_error(tmp_path, run_cli):
+    result = run_cli("glove", "--device", f"replay:{tmp_path / 'none.hand'}", timeout=30)
+    assert result.returncode == 2 and "cannot read recording" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
 def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
     # Actor frame = tracker frame turned 90 degrees about Z, offset 1 m along X.
     cal = tmp_path / "cal.toml"
@@ -328,3 +334,36 @@ def test_garbage_on_the_line_is_counted_and_never_published(free_tcp_port):
     assert "rejected input" in log
     stats = json.loads(log.rsplit("stats ", 1)[1].splitlines()[0])
     assert stats["frames"] >= len(got) and stats["glove_rejects"]["garbage_bytes"] > 0
+
+
+def test_calibrate_prompts_and_waits_for_enter(tmp_path):
+    from glove_daemon import profiles
+    from glove_daemon.calibration import load_calibration
+    from glove_daemon.motion import HandPose
+
+    out = tmp_path / "cal.toml"
+    open_pose = HandPose(np.full(10, 0.2), np.zeros(3), np.zeros(3))
+    closed_pose = HandPose(np.full(10, 0.8), np.zeros(3), np.zeros(3))
+    with make_emulator("5dt16", rate=50) as em:
+        proc = subprocess.Popen([sys.executable, "-m", "prehension", "glove", "calibrate", "--device", f"5dt16:{em.port}",
+                                 "-o", str(out), "--seconds", "0.4"],
+                                stdin=subprocess.PIPE, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                                env=cli_env(), cwd=ROOT)
+        try:
+            for pose, word in ((open_pose, "OPEN"), (closed_pose, "CLOSED")):
+                line = proc.stderr.readline()
+                assert line.startswith(f"Hold the hand {word}"), line
+                em.hold(pose)  # the user takes the pose, then presses Enter
+                proc.stdin.write("\n")
+                proc.stdin.flush()
+                assert proc.stderr.readline().startswith(f"capturing {word}")
+            rest, _ = proc.communicate(timeout=20)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert proc.returncode == 0, rest
+    cal = load_calibration(out, profiles.FIVEDT16)
+    assert cal.open.tolist() == [round(0.2 * 4095)] * 10
+    assert cal.closed.tolist() == [round(0.8 * 4095)] * 10
+    assert "# device: 5dt16:" in out.read_text()
