@@ -57,6 +57,8 @@ class Emulator:
         period: cycle of the scripted motion, seconds.
         baud: emulated baud rate (pacing only).
         keep: how many SentReport records to keep.
+        byte_pacing: write each report byte by byte at the baud rate (10 bit times per
+            byte, like a real UART) instead of in one write; commands wait meanwhile.
     """
 
     device = ""
@@ -66,8 +68,9 @@ class Emulator:
     streams_on_start = False
 
     def __init__(self, rate: float | None = None, link: str | Path | None = None, period: float = 4.0,
-                 baud: int | None = None, keep: int = 100_000) -> None:
+                 baud: int | None = None, keep: int = 100_000, byte_pacing: bool = False) -> None:
         self.baud = baud or self.default_baud
+        self.byte_pacing = byte_pacing
         self.max_rate = self.baud / 10.0 / self.report_len
         wanted = rate or self.default_rate
         self.rate = min(wanted, self.max_rate)
@@ -233,8 +236,23 @@ class Emulator:
         self._k += 1
         data, values = self._report(k)
         t0 = time.time_ns()
-        if self._write(data):
+        if self.byte_pacing:
+            ok = self._write_paced(data)
+        else:
+            ok = self._write(data)
+        if ok:
             self.sent.append(SentReport(k, values, t0, time.time_ns()))
+
+    def _write_paced(self, data: bytes) -> bool:
+        byte_time = 10.0 / self.baud
+        start = time.monotonic()
+        for i in range(len(data)):
+            if not self._write(data[i:i + 1]):
+                return False
+            delay = start + (i + 1) * byte_time - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        return True
 
     # -- per device -------------------------------------------------------------------
     def _on_plug(self) -> None:

@@ -53,6 +53,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     emu.add_argument("--sensors", type=int, choices=(18, 22), default=18, help="CyberGlove sensors")
     emu.add_argument("--values", type=int, choices=(10, 16), default=10, help="numbers per text line")
     emu.add_argument("--ten-bytes", action="store_true", help="5DT-5 reports end with 0x55")
+    emu.add_argument("--byte-pacing", action="store_true",
+                     help="write each report byte by byte at the baud rate, like a real UART")
     emu.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
     emu.set_defaults(run=run_emulate)
 
@@ -158,7 +160,8 @@ def run_emulate(args: argparse.Namespace) -> int:
     _logging(args.log_level)
     from glove_daemon.emulators import make_emulator
 
-    kwargs: dict[str, Any] = {"rate": args.rate, "baud": args.baud, "period": args.period, "link": args.link}
+    kwargs: dict[str, Any] = {"rate": args.rate, "baud": args.baud, "period": args.period, "link": args.link,
+                              "byte_pacing": args.byte_pacing}
     if args.device == "cyberglove":
         kwargs["sensors"] = args.sensors
     elif args.device == "text":

@@ -8,6 +8,7 @@ DEVICES.md mapping written out independently of the library.
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import subprocess
@@ -79,6 +80,31 @@ def test_daemon_publishes_each_emulated_glove(device, spec_suffix, kwargs, free_
         assert h.tracked is False
         assert h.values[10:].tolist() == [0.0] * 6  # default fixed pose
     assert "session" in d.log()
+
+
+def test_capture_time_is_the_first_byte_at_the_real_baud_rate(free_tcp_port):
+    # At 19200 baud a 36-byte packet takes 18.75 ms on the line: t_capture_ns must be
+    # when its first byte arrived, not its last.
+    with make_emulator("5dt16", rate=40, byte_pacing=True) as em, \
+            Daemon("--device", f"5dt16:{em.port}", "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, \
+            Subscriber(free_tcp_port) as sub:
+        got = sub.collect(15, timeout=15)
+        d.terminate()
+    sent = em.sent_reports()
+    assert len(got) == 15, d.log()
+    hands = check_stream(got, sent, lambda raw: expected_flex("5dt16", raw))
+    firsts = [s.t_first_ns for s in sent]
+    after_first, before_last = [], []
+    for h in hands:
+        # The report this frame came from: the last one whose first byte preceded it.
+        s = sent[bisect.bisect_right(firsts, h.t_capture_ns) - 1]
+        assert np.allclose(h.values[:10], expected_flex("5dt16", s.values), atol=1e-3)
+        assert s.t_last_ns - s.t_first_ns > 15e6  # really spread over the line time
+        after_first.append(h.t_capture_ns - s.t_first_ns)
+        before_last.append(s.t_last_ns - h.t_capture_ns)
+    # Captured at its first byte, well before its last byte was written (medians: a
+    # busy machine may wake the daemon late now and then).
+    assert np.median(after_first) < 5e6 and np.median(before_last) > 10e6
 
 
 def test_calibration_file_changes_values_and_fixed_pose(tmp_path, free_tcp_port):
