@@ -21,6 +21,7 @@ import os
 import select
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,14 +55,15 @@ class Reading:
 
     Attributes:
         t_capture_ns: ``time.time_ns()`` when the report's first byte was read.
-        channels: (n,) raw glove channels in device units (None for a tracker).
+        channels: (n,) raw glove channels in device units, a sequence of floats
+            (tuple or array; None for a tracker).
         palm: palm position and orientation in the device's units, or None.
         frame: (16,) float32 already-calibrated values (replay only), else None.
         tracked: with ``frame``: whether the recorded frame was tracked.
     """
 
     t_capture_ns: int
-    channels: np.ndarray | None = None
+    channels: Sequence[float] | None = None
     palm: PalmSample | None = None
     frame: np.ndarray | None = None
     tracked: bool = False
@@ -193,7 +195,7 @@ class SerialDriver(Driver):
         return data
 
     def _reading(self, report: Report) -> Reading:
-        return Reading(report.t_capture_ns, channels=np.asarray(report.values))
+        return Reading(report.t_capture_ns, channels=report.values)
 
     def close(self) -> None:
         ser, self._serial = self._serial, None
@@ -454,12 +456,18 @@ class ReplayDriver(Driver):
         self._i = 0
         self._t0 = 0.0
 
-    def open(self) -> None:
+    def load(self) -> int:
+        """Read the recording now (the daemon does, to fail fast on a bad file); the
+        number of frames. RecordingError if the file is unusable."""
         if not self._frames:
-            try:
-                self._frames = read_recording(self.spec.path)
-            except RecordingError as exc:
-                raise DeviceUnavailable(str(exc)) from None
+            self._frames = read_recording(self.spec.path)
+        return len(self._frames)
+
+    def open(self) -> None:
+        try:
+            self.load()
+        except RecordingError as exc:
+            raise DeviceUnavailable(str(exc)) from None
         self._i = 0
         self._t0 = time.monotonic() + self.delay
 

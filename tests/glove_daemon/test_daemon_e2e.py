@@ -8,6 +8,8 @@ DEVICES.md mapping written out independently of the library.
 
 from __future__ import annotations
 
+import bisect
+import json
 import math
 import subprocess
 import sys
@@ -16,6 +18,7 @@ import time
 import numpy as np
 import pytest
 
+from glove_daemon import device_bytes
 from glove_daemon.drivers import read_recording
 from glove_daemon.emulators import make_emulator
 from glove_daemon.motion import reach_grasp_release
@@ -69,7 +72,7 @@ def test_daemon_publishes_each_emulated_glove(device, spec_suffix, kwargs, free_
                    "--name", "left") as d, Subscriber(free_tcp_port) as sub:
         got = sub.collect(25, timeout=15)
         rc = d.terminate()
-        sent = list(em.sent)
+        sent = em.sent_reports()
     assert rc == 0, d.log()
     assert len(got) == 25, d.log()
     hands = check_stream(got, sent, lambda raw: expected_flex(device, raw), name="left")
@@ -77,6 +80,31 @@ def test_daemon_publishes_each_emulated_glove(device, spec_suffix, kwargs, free_
         assert h.tracked is False
         assert h.values[10:].tolist() == [0.0] * 6  # default fixed pose
     assert "session" in d.log()
+
+
+def test_capture_time_is_the_first_byte_at_the_real_baud_rate(free_tcp_port):
+    # At 19200 baud a 36-byte packet takes 18.75 ms on the line: t_capture_ns must be
+    # when its first byte arrived, not its last.
+    with make_emulator("5dt16", rate=40, byte_pacing=True) as em, \
+            Daemon("--device", f"5dt16:{em.port}", "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, \
+            Subscriber(free_tcp_port) as sub:
+        got = sub.collect(15, timeout=15)
+        d.terminate()
+    sent = em.sent_reports()
+    assert len(got) == 15, d.log()
+    hands = check_stream(got, sent, lambda raw: expected_flex("5dt16", raw))
+    firsts = [s.t_first_ns for s in sent]
+    after_first, before_last = [], []
+    for h in hands:
+        # The report this frame came from: the last one whose first byte preceded it.
+        s = sent[bisect.bisect_right(firsts, h.t_capture_ns) - 1]
+        assert np.allclose(h.values[:10], expected_flex("5dt16", s.values), atol=1e-3)
+        assert s.t_last_ns - s.t_first_ns > 15e6  # really spread over the line time
+        after_first.append(h.t_capture_ns - s.t_first_ns)
+        before_last.append(s.t_last_ns - h.t_capture_ns)
+    # Captured at its first byte, well before its last byte was written (medians: a
+    # busy machine may wake the daemon late now and then).
+    assert np.median(after_first) < 5e6 and np.median(before_last) > 10e6
 
 
 def test_calibration_file_changes_values_and_fixed_pose(tmp_path, free_tcp_port):
@@ -91,7 +119,7 @@ def test_calibration_file_changes_values_and_fixed_pose(tmp_path, free_tcp_port)
                    "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, Subscriber(free_tcp_port) as sub:
         got = sub.collect(20, timeout=15)
         d.terminate()
-        sent = list(em.sent)
+        sent = em.sent_reports()
     assert len(got) == 20, d.log()
     hands = check_stream(got, sent, lambda raw: expected_flex("5dt16", raw, open_, closed, channels))
     for h in hands:
@@ -107,6 +135,12 @@ def test_bad_calibration_file_is_one_line_error(tmp_path, run_cli):
     assert "open must be numbers of shape (10,)" in result.stderr and "Traceback" not in result.stderr
 
 
+def test_replay_of_a_missing_file_is_one_line_error(tmp_path, run_cli):
+    result = run_cli("glove", "--device", f"replay:{tmp_path / 'none.hand'}", timeout=30)
+    assert result.returncode == 2 and "cannot read recording" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
 def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
     # Actor frame = tracker frame turned 90 degrees about Z, offset 1 m along X.
     cal = tmp_path / "cal.toml"
@@ -116,9 +150,15 @@ def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
                    "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, Subscriber(free_tcp_port) as sub:
         sub.wait_first(15)
         time.sleep(0.3)  # let the tracker connect
+        sub.collect(1000, timeout=0.05)  # drop frames queued meanwhile (some predate the tracker)
         got = sub.collect(20, timeout=10)
+        tracker_sent = tracker.sent_reports()
+        tracker.unplug()
+        time.sleep(0.5)  # > --tracker-stale (0.25 s)
+        sub.collect(1000, timeout=0.05)  # drop frames already in flight
+        after_unplug = [h for h, _ in sub.collect(10, timeout=5)]
         d.terminate()
-        tracker_sent = list(tracker.sent)
+        log = d.log()
     hands = [h for h, _ in got]
     assert len(hands) == 20 and all(h.tracked for h in hands), d.log()
     candidates = []
@@ -130,6 +170,10 @@ def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
     for h in hands:
         err = np.abs(candidates - h.values[10:]).max(axis=1)
         assert err.min() < 1e-3, (h.values[10:], candidates[err.argmin()])
+    assert after_unplug, log
+    # Tracker gone: the glove keeps going with the fixed pose, never a stale position.
+    assert all(not h.tracked and h.values[10:].tolist() == [0.0] * 6 for h in after_unplug)
+    assert "tracker" in log and "lost" in log
 
 
 def test_unplug_publishes_nothing_then_resumes(tmp_path, free_tcp_port):
@@ -258,7 +302,7 @@ def test_text_glove_with_its_own_palm_values_is_tracked(free_tcp_port):
             Subscriber(free_tcp_port) as sub:
         got = sub.collect(15, timeout=15)
         d.terminate()
-        sent = list(em.sent)
+        sent = em.sent_reports()
     assert len(got) == 15, d.log()
     hands = check_stream(got, sent, lambda raw: expected_flex("text", raw[:10]))
     # Palm values as printed on the line (metres, degrees), flexions calibrated.
@@ -288,3 +332,64 @@ def test_cli_emulator_process_drives_the_daemon(free_tcp_port):
         if emu.poll() is None:
             emu.kill()
             emu.wait()
+
+
+def test_garbage_on_the_line_is_counted_and_never_published(free_tcp_port):
+    import random
+
+    rng = random.Random(7)
+    with make_emulator("5dt16", rate=50) as em, \
+            Daemon("--device", f"5dt16:{em.port}", "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, \
+            Subscriber(free_tcp_port) as sub:
+        sub.wait_first(15)
+        injected = 0
+        got = []
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:
+            junk = bytes(rng.randrange(256) for _ in range(rng.randint(1, 60)))
+            em.inject(junk + device_bytes.fivedt16_data([4095] * 16)[:rng.randint(1, 35)])  # + a truncated packet
+            injected += 1
+            got += sub.collect(100, timeout=0.02)
+        got += sub.collect(100, timeout=0.3)
+        rc = d.terminate()
+        sent = em.sent_reports()
+        log = d.log()
+    assert rc == 0 and injected > 20
+    assert len(got) > 30, log
+    check_stream(got, sent, lambda raw: expected_flex("5dt16", raw))
+    assert "rejected input" in log
+    stats = json.loads(log.rsplit("stats ", 1)[1].splitlines()[0])
+    assert stats["frames"] >= len(got) and stats["glove_rejects"]["garbage_bytes"] > 0
+
+
+def test_calibrate_prompts_and_waits_for_enter(tmp_path):
+    from glove_daemon import profiles
+    from glove_daemon.calibration import load_calibration
+    from glove_daemon.motion import HandPose
+
+    out = tmp_path / "cal.toml"
+    open_pose = HandPose(np.full(10, 0.2), np.zeros(3), np.zeros(3))
+    closed_pose = HandPose(np.full(10, 0.8), np.zeros(3), np.zeros(3))
+    with make_emulator("5dt16", rate=50) as em:
+        proc = subprocess.Popen([sys.executable, "-m", "prehension", "glove", "calibrate", "--device", f"5dt16:{em.port}",
+                                 "-o", str(out), "--seconds", "0.4"],
+                                stdin=subprocess.PIPE, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                                env=cli_env(), cwd=ROOT)
+        try:
+            for pose, word in ((open_pose, "OPEN"), (closed_pose, "CLOSED")):
+                line = proc.stderr.readline()
+                assert line.startswith(f"Hold the hand {word}"), line
+                em.hold(pose)  # the user takes the pose, then presses Enter
+                proc.stdin.write("\n")
+                proc.stdin.flush()
+                assert proc.stderr.readline().startswith(f"capturing {word}")
+            rest, _ = proc.communicate(timeout=20)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert proc.returncode == 0, rest
+    cal = load_calibration(out, profiles.FIVEDT16)
+    assert cal.open.tolist() == [round(0.2 * 4095)] * 10
+    assert cal.closed.tolist() == [round(0.8 * 4095)] * 10
+    assert "# device: 5dt16:" in out.read_text()
