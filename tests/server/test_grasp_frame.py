@@ -55,8 +55,8 @@ def test_frame_clears_the_object_and_sits_at_its_border(model, search, shape, pa
         if fr.retreat > 0:
             assert open_hand_clearance(model, obj, moved, decision.strategy).min() < 0
         assert fr.reachable, (shape, params, fr.ik.reason)
-        # the palm faces the object: its normal points toward the object's centre
-        assert np.dot(fr.pose[:3, 2], obj.center - fr.pose[:3, 3]) > 0
+        if decision.strategy in ("wrap", "disk"):  # palm grips: the palm faces the object
+            assert np.dot(fr.pose[:3, 2], obj.center - fr.pose[:3, 3]) > 0
 
 
 def test_palm_never_faces_outside_of_the_body(model, search):
