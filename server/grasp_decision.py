@@ -32,9 +32,10 @@ from server import anthropometry as A
 from server.errors import ServerError
 from server.model import ActorModel
 
-#: Fraction of hand length: the largest object the hand opens around (thumb tip to
-#: finger pads in a wide grasp, ~10 cm for a 19 cm hand; Pheasant's grip-diameter data).
-ONE_HAND_SPAN_PER_L = 0.55
+#: Fraction of hand length: the largest object one hand holds (~8.5 cm for a 19 cm
+#: hand). Measured on our own hand model: one-hand wraps reach force closure up to a
+#: sphere of ~8 cm; beyond, the fingers cannot get around it (benchmarks/grasp_quality.py).
+ONE_HAND_SPAN_PER_L = 0.45
 #: Fraction of hand length separating small from large (~5.7 cm for a 19 cm hand):
 #: below it the fingertips reach around the object without the palm.
 SMALL_PER_L = 0.30

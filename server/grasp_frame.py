@@ -119,9 +119,9 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
         nearest.append(local[own[int(np.argmin(np.linalg.norm(local[own] - thumb_tip, axis=1)))]])
     open_point = (thumb_tip + np.mean(nearest, axis=0)) / 2
     aperture = float(np.linalg.norm(thumb_tip - np.mean(nearest, axis=0)))
-    closed_point = ((np.mean(meet, axis=0) - p) @ R) if meet else open_point
-    # back off along the fingers; a lateral grip also away from the thumb, out of the web
-    back = np.array([-1.0, -thumb_side, 0.0]) / np.sqrt(2) if strategy_name == "lateral" else np.array([-1.0, 0.0, 0.0])
+    closed_point = ((np.mean(meet, axis=0) - p) @ R) if meet and strategy_name != "lateral" else open_point
+    # back off along the fingers, so the object slides out between the fingertips
+    back = np.array([-1.0, 0.0, 0.0])
     return _HandShape(local, spheres[idx, 3].copy(), open_point, closed_point, aperture, back)
 
 

@@ -35,7 +35,7 @@ TOUCH_DISTANCE = 0.5e-3
 #: No sensor may end deeper than this inside anything (metres).
 PENETRATION_TOLERANCE = 0.5e-3
 #: Closing parameter per step (the strategy's rates are per unit of it).
-STEP = 1.0 / 15.0
+STEP = 1.0 / 8.0
 MAX_STEPS = 400
 SUBDIVISIONS = 8
 

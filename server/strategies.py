@@ -74,13 +74,13 @@ STRATEGIES: dict[str, Strategy] = {
         MappingProxyType({**_finger_rates(["index", "middle"], 1.0, 0.6, 0.3), **_THUMB_PRECISION}),
         description="thumb, index and middle fingertips around a small round object"),
     "lateral": Strategy(
-        "lateral", ("thumb", "index"),
-        # the web between thumb and index wide open; the object sits in it and the
-        # thumb pad presses it against the radial side of the index
-        MappingProxyType({"thumb_pivot": 0.0, "thumb_abduct": 0.0, "thumb_fl1": 10.0, "index_fl1": -15.0,
-                          "index_pivot": -10.0, **_tucked("middle", "ring", "pinky")}),
-        MappingProxyType({"index_fl1": 0.3, "index_fl2": 0.3, "index_fl3": 0.3,
-                          "thumb_fl1": 1.0, "thumb_fl2": 0.6, "thumb_fl3": 0.4}),
+        "lateral", ("thumb", "index", "middle"),
+        # a block between the thumb pad and the side of the index (and the middle behind
+        # it): the thumb opposed and wide, the fingers nearly straight
+        MappingProxyType({"thumb_pivot": -75.0, "thumb_abduct": 10.0, "index_fl1": -10.0, "middle_fl1": -10.0,
+                          "index_pivot": -10.0, **_tucked("ring", "pinky")}),
+        MappingProxyType({"index_fl1": 0.4, "index_fl2": 0.4, "index_fl3": 0.3, "middle_fl1": 0.4,
+                          "middle_fl2": 0.4, "middle_fl3": 0.3, **_THUMB_PRECISION}),
         description="thumb pad against the side of the index"),
     "wrap": Strategy(
         "wrap", ALL_FINGERS,
