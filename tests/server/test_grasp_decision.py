@@ -47,10 +47,10 @@ def test_cylinder_rows(m):
     below, above = around(m.small)
     assert decide_primitive("cylinder", {"radius": below / 2, "height": 0.15}, m).strategy == "pinch"
     assert decide_primitive("cylinder", {"radius": above / 2, "height": 0.15}, m).strategy == "wrap"
-    disc = decide_primitive("cylinder", {"radius": 0.045, "height": 0.02}, m)
+    disc = decide_primitive("cylinder", {"radius": 0.04, "height": 0.02}, m)
     assert disc.strategy == "disk" and disc.size_class == "disc"
     # just taller than a disc: wrap
-    assert decide_primitive("cylinder", {"radius": 0.045, "height": 0.035}, m).strategy == "wrap"
+    assert decide_primitive("cylinder", {"radius": 0.04, "height": 0.035}, m).strategy == "wrap"
     assert decide_primitive("cylinder", {"radius": 0.3, "height": 0.5}, m).hands == 2
 
 
@@ -104,7 +104,7 @@ def test_mesh_decides_by_its_bounding_volume(m, tmp_path):
 
 def test_composite_decides_by_its_part(m):
     head = {"parts": [{"shape": "sphere", "params": {"radius": 0.11}, "pose": np.eye(4).tolist()},
-                      {"shape": "cylinder", "params": {"radius": 0.05, "height": 0.1},
+                      {"shape": "cylinder", "params": {"radius": 0.04, "height": 0.1},
                        "pose": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -0.15], [0, 0, 0, 1]]}]}
     obj = make_object("composite", head)
     assert decide(obj, m, 0).hands == 2  # the head: too large for one hand

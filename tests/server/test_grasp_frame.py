@@ -32,8 +32,8 @@ def open_hand_clearance(model, obj, frame, strategy):
 
 SHAPES = [
     ("cube", {"size": 0.05}), ("cube", {"size": 0.08}), ("box", {"extents": [0.04, 0.09, 0.12]}),
-    ("sphere", {"radius": 0.02}), ("sphere", {"radius": 0.045}), ("cylinder", {"radius": 0.035, "height": 0.15}),
-    ("cylinder", {"radius": 0.012, "height": 0.15}), ("cylinder", {"radius": 0.045, "height": 0.02}),
+    ("sphere", {"radius": 0.02}), ("sphere", {"radius": 0.04}), ("cylinder", {"radius": 0.035, "height": 0.15}),
+    ("cylinder", {"radius": 0.012, "height": 0.15}), ("cylinder", {"radius": 0.04, "height": 0.02}),
     ("frustum", {"bottom_radius": 0.04, "top_radius": 0.012, "height": 0.25}),
 ]
 
@@ -121,7 +121,7 @@ def test_composite_part_frame(model, search):
 
 
 def test_deterministic(model, search):
-    obj = make_object("sphere", {"radius": 0.045}, at(0.4, -0.18, 1.0))
+    obj = make_object("sphere", {"radius": 0.04}, at(0.4, -0.18, 1.0))
     d = decide(obj, HandMeasures.from_model(model))
     a = search.plan(obj, d, model.rest_posture())
     b = search.plan(obj, d, model.rest_posture())
