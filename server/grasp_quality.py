@@ -72,7 +72,9 @@ CLOSURE_TOL = 1e-9
 _FLAT_TOL = 1e-9
 # The L∞ Minkowski sum is pruned to hull vertices after every contact; if one step
 # would still hull more candidate points than this, epsilon_linf is given up (None).
-LINF_MAX_POINTS = 1_500
+# 250 admits two contacts (81 or 121 candidates, ~0.1 s); three hard contacts (729
+# candidates, ~74 000 facets) already take seconds (docs/grasp_quality.md).
+LINF_MAX_POINTS = 250
 
 
 class GraspQualityError(ServerError):
@@ -271,13 +273,16 @@ def _affine_basis(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _qhull(points: np.ndarray) -> ConvexHull:
-    # Qhull's defaults first (exact merging); joggling ('QJ') only when precision fails:
-    # the rank test before this has already sorted out genuinely flat sets.
+    # Cone edges make highly degenerate point sets (each contact's edges are coplanar),
+    # on which exact merging costs about twice the time of joggling ('QJ', a
+    # deterministic ~1e-11 perturbation: epsilon and volume move by ~1e-10 relative,
+    # far below CLOSURE_TOL's concern). The rank test before this has already sorted
+    # out genuinely flat sets; exact triangulated merging is the fallback.
     try:
-        return ConvexHull(points)
-    except QhullError:
-        log.debug("qhull failed on %d points; retrying joggled", len(points))
         return ConvexHull(points, qhull_options="QJ")
+    except QhullError:
+        log.debug("joggled qhull failed on %d points; retrying with exact merging", len(points))
+        return ConvexHull(points, qhull_options="Qt")
 
 
 def hull_quality(wrenches: np.ndarray) -> tuple[float, float, str]:

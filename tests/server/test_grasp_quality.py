@@ -208,7 +208,7 @@ def test_two_opposing_soft_contacts_are_force_closure():
     w = contact_wrenches(points, normals, ORIGIN, R, model="soft").reshape(-1, 6)
     check_epsilon_independently(w, q.epsilon)
     # the weakest direction is torsion about the line: ε can be no more than its support
-    assert q.epsilon <= support(w, np.array([0, 0, 0, 1.0, 0, 0])) + 1e-12
+    assert q.epsilon <= support(w, np.array([0, 0, 0, 1.0, 0, 0])) + 1e-9
     # without torsional friction the soft model degenerates to the hard one
     q0 = grasp_quality(points, normals, ORIGIN, R, model="soft", torsion=0.0)
     assert not q0.force_closure and q0.epsilon == 0.0
@@ -237,7 +237,7 @@ def test_three_hard_contacts_on_the_equator_are_force_closure():
     # a fourth contact at the top adds wrenches to the union: ε cannot decrease
     points4, normals4 = sphere_contacts(np.vstack([equator(3), [[0, 0, 1]]]))
     q4 = grasp_quality(points4, normals4, ORIGIN, R, mu=0.5)
-    assert q4.force_closure and q4.epsilon >= q.epsilon - 1e-12 and q4.volume > q.volume
+    assert q4.force_closure and q4.epsilon >= q.epsilon - 1e-9 and q4.volume > q.volume
 
 
 def test_frictionless_contacts_on_a_sphere_are_never_closure():
@@ -270,7 +270,7 @@ def test_cube_soft_contacts_score_at_least_the_hard_ones():
     points, normals = cube_contacts()
     hard = grasp_quality(points, normals, ORIGIN, A * math.sqrt(3))
     soft = grasp_quality(points, normals, ORIGIN, A * math.sqrt(3), model="soft")
-    assert soft.epsilon >= hard.epsilon - 1e-12 and soft.volume > hard.volume
+    assert soft.epsilon >= hard.epsilon - 1e-9 and soft.volume > hard.volume
 
 
 # --- invariances -----------------------------------------------------------------
@@ -307,11 +307,8 @@ def test_random_grasps_agree_with_the_linear_programs(model, k, seed):
     points, normals, _ = random_grasp(k, seed)
     q = grasp_quality(points, normals, ORIGIN, R, mu=0.6, model=model)
     w = contact_wrenches(points, normals, ORIGIN, R, mu=0.6, model=model).reshape(-1, 6)
-    if q.force_closure:
-        check_epsilon_independently(w, q.epsilon, starts=10)
-    else:
-        # some axis wrench must be unreachable by any non-negative combination
-        assert not all(reachable_by_positive_combination(w, e) for e in np.vstack([np.eye(6), -np.eye(6)]))
+    assert q.force_closure           # these seeds are; the LP programs confirm the radius
+    check_epsilon_independently(w, q.epsilon, starts=10)
 
 
 def test_epsilon_does_not_depend_on_contact_order():
@@ -331,7 +328,7 @@ def test_more_friction_never_lowers_epsilon(model):
         points, normals, _ = random_grasp(4, seed)
         eps = [grasp_quality(points, normals, ORIGIN, R, mu=mu, model=model).epsilon
                for mu in (0.1, 0.3, 0.5, 0.8, 1.5)]
-        assert all(b >= a - 1e-12 for a, b in zip(eps, eps[1:])), eps
+        assert all(b >= a - 1e-9 for a, b in zip(eps, eps[1:])), eps
         assert eps[-1] > eps[0]
 
 
@@ -349,23 +346,28 @@ def test_torque_scale_changes_the_measure_as_documented():
 
 
 def test_linf_epsilon_contains_the_l1_set():
-    points, normals = sphere_contacts(equator(3))
-    q = grasp_quality(points, normals, ORIGIN, R, linf=True)
-    assert q.epsilon_linf is not None and q.epsilon_linf >= q.epsilon
+    points, normals = sphere_contacts([[1, 0, 0], [-1, 0.2, 0.1]])
+    q = grasp_quality(points, normals, ORIGIN, R, model="soft", linf=True)
+    assert q.force_closure and q.epsilon_linf is not None and q.epsilon_linf >= q.epsilon
     # independent: the L∞ set's support is Σ_i max(0, max_j u·w_ij) ≥ ε∞ for every u
-    w = contact_wrenches(points, normals, ORIGIN, R)
+    w = contact_wrenches(points, normals, ORIGIN, R, model="soft")
     rng = np.random.default_rng(4)
     u = rng.normal(size=(400, 6))
     u /= np.linalg.norm(u, axis=1)[:, None]
     h = np.clip(np.einsum("kmd,nd->nkm", w, u).max(axis=2), 0, None).sum(axis=1)
     assert h.min() >= q.epsilon_linf - 1e-9
+    # the L∞ set holds 0 and every sum of one primitive per contact; along the pure
+    # torsion axis the two torsion primitives add up: ε∞ ≤ Σ_i max(0, γ/ρ · |d_i,x|)
+    axis = np.array([0, 0, 0, 1.0, 0, 0])
+    assert q.epsilon_linf <= np.clip((w @ axis).max(axis=1), 0, None).sum() + 1e-9
     assert grasp_quality(points, normals, ORIGIN, R).epsilon_linf is None
 
 
 def test_linf_is_given_up_when_too_large_and_zero_without_closure():
-    points, normals = cube_contacts()
-    q = grasp_quality(points, normals, ORIGIN, A, linf=True)
+    points, normals = sphere_contacts(equator(3))    # 9³ = 729 candidates > LINF_MAX_POINTS
+    q = grasp_quality(points, normals, ORIGIN, R, linf=True)
     assert q.force_closure and q.epsilon_linf is None
+    points, normals = cube_contacts()
     w = contact_wrenches(points, normals, ORIGIN, A)
     assert linf_epsilon(w[:2], max_points=10) is None
     pinch, pn = sphere_contacts([[1, 0, 0], [-1, 0, 0]])
@@ -401,6 +403,9 @@ def test_origin_outside_a_full_dimensional_hull_reports_the_volume():
     q = grasp_quality(points, normals, ORIGIN, R, mu=0.3)
     assert not q.force_closure and q.epsilon == 0.0 and q.volume > 0
     assert q.reason.startswith("not force closure")
+    # every edge pushes down (push z ≤ −1/√3 + 0.3·√(2/3) < 0): no lift is possible
+    w = contact_wrenches(points, normals, ORIGIN, R, mu=0.3).reshape(-1, 6)
+    assert not reachable_by_positive_combination(w, np.array([0, 0, 1.0, 0, 0, 0]))
 
 
 @pytest.mark.parametrize("kwargs, match", [
