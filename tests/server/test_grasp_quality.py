@@ -452,3 +452,63 @@ def test_result_is_frozen_deterministic_and_serialisable():
     assert json.loads(json.dumps(d)) == d
     assert set(d) == {"epsilon", "volume", "force_closure", "contacts", "model", "mu", "reason", "epsilon_linf"}
     assert type(d["epsilon"]) is float and type(d["force_closure"]) is bool and type(d["contacts"]) is int
+
+
+# --- properties over random grasps ---------------------------------------------------
+
+from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from server.grasp_quality import tangent_frames  # noqa: E402
+
+
+def lp_force_closure(wrenches):
+    """Force closure ⇔ the primitives' non-negative combinations reach ±e_i for all i
+    (then the cone holds every wrench): 12 LPs, no Qhull."""
+    return all(reachable_by_positive_combination(wrenches, e) for e in np.vstack([np.eye(6), -np.eye(6)]))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    k=st.integers(2, 6),
+    seed=st.integers(0, 2**32 - 1),
+    mu=st.floats(0.05, 1.2),
+    model=st.sampled_from(MODELS),
+)
+def test_force_closure_agrees_with_the_lp_test(k, seed, mu, model):
+    rng = np.random.default_rng(seed)
+    # contacts on the faces of a random box: normals need not pass through the centre
+    half = rng.uniform(0.01, 0.05, size=3)
+    axis = rng.integers(0, 3, size=k)
+    sign = rng.choice([-1.0, 1.0], size=k)
+    normals = np.zeros((k, 3))
+    normals[np.arange(k), axis] = sign
+    points = rng.uniform(-1, 1, size=(k, 3)) * half
+    points[np.arange(k), axis] = sign * half[axis]
+    rho = float(np.linalg.norm(half))
+    q = grasp_quality(points, normals, ORIGIN, rho, mu=mu, model=model)
+    assert 0.0 <= q.epsilon and q.volume >= 0.0 and q.force_closure == (q.epsilon > 0)
+    # leave out grasps within numerical reach of the boundary, where either answer is right
+    assume(q.epsilon == 0.0 or q.epsilon > 1e-6)
+    w = contact_wrenches(points, normals, ORIGIN, rho, mu=mu, model=model).reshape(-1, 6)
+    assert q.force_closure == lp_force_closure(w)
+
+
+def test_epsilon_is_invariant_to_scaling_the_whole_grasp():
+    """Forces have unit normal part and torques are over ρ: metres cancel."""
+    points, normals, _ = random_grasp(5, seed=13)
+    q = grasp_quality(points, normals, ORIGIN, R, model="soft", torsion=0.004)
+    for s in (0.1, 7.0):
+        qs = grasp_quality(s * points, normals, ORIGIN, s * R, model="soft", torsion=0.004 * s)
+        assert qs.epsilon == pytest.approx(q.epsilon, rel=1e-9)
+        assert qs.volume == pytest.approx(q.volume, rel=1e-9)
+
+
+def test_default_tangent_frames_are_right_handed_and_orthonormal():
+    d = np.random.default_rng(8).normal(size=(50, 3))
+    d = np.vstack([d / np.linalg.norm(d, axis=1)[:, None], np.eye(3), -np.eye(3)])
+    t1, t2 = tangent_frames(d)
+    for a, b in ((t1, d), (t2, d), (t1, t2)):
+        np.testing.assert_allclose(np.einsum("ij,ij->i", a, b), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(t1, axis=1), 1.0)
+    np.testing.assert_allclose(np.cross(t1, t2), d, atol=1e-12)
