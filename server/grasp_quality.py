@@ -267,8 +267,7 @@ def _affine_basis(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = points.mean(axis=0)
     centred = points - mean
     _, s, vt = np.linalg.svd(centred, full_matrices=False)
-    scale = max(s[0] if s.size else 0.0, 1.0)
-    rank = int((s > _FLAT_TOL * scale).sum())
+    rank = int((s > _FLAT_TOL * s[0]).sum()) if s.size and s[0] > 0 else 0
     return mean, vt[:rank]
 
 
@@ -290,7 +289,10 @@ def hull_quality(wrenches: np.ndarray) -> tuple[float, float, str]:
 
     ``epsilon`` is the smallest distance from the origin to a facet plane when the
     origin is strictly inside, else 0; ``volume`` the 6-D volume (0 when the set is
-    flat). Never raises on geometry; shapes are the caller's business.
+    flat: singular values below 1e-9 of the largest). The closure threshold
+    ``CLOSURE_TOL`` is absolute, made for O(1) wrenches like :func:`contact_wrenches`'
+    (any dimension D works the same: ``wrenches`` (n, D)). Never raises on geometry;
+    shapes are the caller's business.
     """
     w = np.asarray(wrenches, dtype=float)
     dim = w.shape[1]

@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from server.errors import ServerError
@@ -18,6 +20,7 @@ from server.grasp_quality import (
     grasp_quality,
     hull_quality,
     linf_epsilon,
+    tangent_frames,
 )
 
 R = 0.04          # sphere radius, metres
@@ -455,12 +458,6 @@ def test_result_is_frozen_deterministic_and_serialisable():
 
 
 # --- properties over random grasps ---------------------------------------------------
-
-from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-from server.grasp_quality import tangent_frames  # noqa: E402
-
 
 def lp_force_closure(wrenches):
     """Force closure ⇔ the primitives' non-negative combinations reach ±e_i for all i
