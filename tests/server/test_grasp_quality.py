@@ -323,6 +323,16 @@ def test_epsilon_does_not_depend_on_contact_order():
 
 
 @pytest.mark.parametrize("model", MODELS)
+def test_a_repeated_contact_changes_nothing(model):
+    """The L1 hull is of the union of primitives: a duplicate adds no new point."""
+    points, normals, _ = random_grasp(4, seed=17)
+    q = grasp_quality(points, normals, ORIGIN, R, model=model)
+    qd = grasp_quality(np.vstack([points, points[1:2]]), np.vstack([normals, normals[1:2]]), ORIGIN, R, model=model)
+    assert qd.contacts == 5
+    assert qd.epsilon == pytest.approx(q.epsilon, rel=1e-8) and qd.volume == pytest.approx(q.volume, rel=1e-8)
+
+
+@pytest.mark.parametrize("model", MODELS)
 def test_more_friction_never_lowers_epsilon(model):
     """With an even number of edges every edge at μ is a convex combination of two
     opposite edges at μ' > μ (same contact, torque linear in force), so the hull
