@@ -70,8 +70,8 @@ DEFAULT_PATCH_RADIUS = 0.01
 CLOSURE_TOL = 1e-9
 # Relative singular value below which the wrench set is taken as flat (lower-dimensional).
 _FLAT_TOL = 1e-9
-# The L∞ Minkowski sum is pruned to hull vertices after every contact; if one step
-# would still hull more candidate points than this, epsilon_linf is given up (None).
+# The L∞ Minkowski sum is pruned to hull vertices after every contact; if the unpruned
+# sum, (primitives + 1)^contacts points, is larger than this, epsilon_linf is None.
 # 250 admits two contacts (81 or 121 candidates, ~0.1 s); three hard contacts (729
 # candidates, ~74 000 facets) already take seconds (docs/grasp_quality.md).
 LINF_MAX_POINTS = 250
@@ -334,18 +334,22 @@ def linf_epsilon(wrenches: np.ndarray, max_points: int = LINF_MAX_POINTS) -> flo
 
     The Minkowski sum is built one contact at a time and pruned to hull vertices after
     each (in the affine span of the partial sum, which stays flat for the first few
-    contacts). Returns None when a step would hull more than ``max_points`` candidates.
+    contacts). Returns None, before any work, when the unpruned sum would have more than
+    ``max_points`` points, ``(m + 1)^k``: pruning removes almost nothing at these sizes,
+    so the bound is also what the hulls would face, and it is known up front.
     """
     w = np.asarray(wrenches, dtype=float)
-    zero = np.zeros((1, w.shape[2]))
+    k, m, dim = w.shape
+    if float(m + 1) ** k > max_points:
+        log.info("epsilon_linf given up: (%d + 1)^%d candidate points > %d", m, k, max_points)
+        return None
+    zero = np.zeros((1, dim))
     acc = zero
-    for i in range(w.shape[0]):
+    for i in range(k):
         vi = np.concatenate([zero, w[i]], axis=0)
-        candidates = (acc[:, None, :] + vi[None, :, :]).reshape(-1, w.shape[2])
-        if candidates.shape[0] > max_points:
-            log.info("epsilon_linf given up: %d candidate points at contact %d", candidates.shape[0], i)
-            return None
-        acc = _prune_to_vertices(candidates)
+        candidates = (acc[:, None, :] + vi[None, :, :]).reshape(-1, dim)
+        # the last sum goes straight to the quality hull: pruning it first would hull twice
+        acc = candidates if i == k - 1 else _prune_to_vertices(candidates)
     epsilon, _, _ = hull_quality(acc)
     return epsilon
 
