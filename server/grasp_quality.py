@@ -72,7 +72,7 @@ CLOSURE_TOL = 1e-9
 _FLAT_TOL = 1e-9
 # The L∞ Minkowski sum is pruned to hull vertices after every contact; if the unpruned
 # sum, (primitives + 1)^contacts points, is larger than this, epsilon_linf is None.
-# 250 admits two contacts (81 or 121 candidates, ~0.1 s); three hard contacts (729
+# 250 admits two contacts (81 or 121 candidates, up to ~30 ms); three hard contacts (729
 # candidates, ~74 000 facets) already take seconds (docs/grasp_quality.md).
 LINF_MAX_POINTS = 250
 
