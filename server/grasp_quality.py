@@ -70,9 +70,11 @@ DEFAULT_PATCH_RADIUS = 0.01
 CLOSURE_TOL = 1e-9
 # Relative singular value below which the wrench set is taken as flat (lower-dimensional).
 _FLAT_TOL = 1e-9
-# The L∞ Minkowski sum is pruned to hull vertices after every contact; if one step
-# would still hull more candidate points than this, epsilon_linf is given up (None).
-LINF_MAX_POINTS = 1_500
+# The L∞ Minkowski sum is pruned to hull vertices after every contact; if the unpruned
+# sum, (primitives + 1)^contacts points, is larger than this, epsilon_linf is None.
+# 250 admits two contacts (81 or 121 candidates, up to ~30 ms); three hard contacts (729
+# candidates, ~74 000 facets) already take seconds (docs/grasp_quality.md).
+LINF_MAX_POINTS = 250
 
 
 class GraspQualityError(ServerError):
@@ -265,19 +267,21 @@ def _affine_basis(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = points.mean(axis=0)
     centred = points - mean
     _, s, vt = np.linalg.svd(centred, full_matrices=False)
-    scale = max(s[0] if s.size else 0.0, 1.0)
-    rank = int((s > _FLAT_TOL * scale).sum())
+    rank = int((s > _FLAT_TOL * s[0]).sum()) if s.size and s[0] > 0 else 0
     return mean, vt[:rank]
 
 
 def _qhull(points: np.ndarray) -> ConvexHull:
-    # Qhull's defaults first (exact merging); joggling ('QJ') only when precision fails:
-    # the rank test before this has already sorted out genuinely flat sets.
+    # Cone edges make highly degenerate point sets (each contact's edges are coplanar),
+    # on which exact merging costs about twice the time of joggling ('QJ', a
+    # deterministic ~1e-11 perturbation: epsilon and volume move by ~1e-10 relative,
+    # far below CLOSURE_TOL's concern). The rank test before this has already sorted
+    # out genuinely flat sets; exact triangulated merging is the fallback.
     try:
-        return ConvexHull(points)
-    except QhullError:
-        log.debug("qhull failed on %d points; retrying joggled", len(points))
         return ConvexHull(points, qhull_options="QJ")
+    except QhullError:
+        log.debug("joggled qhull failed on %d points; retrying with exact merging", len(points))
+        return ConvexHull(points, qhull_options="Qt")
 
 
 def hull_quality(wrenches: np.ndarray) -> tuple[float, float, str]:
@@ -285,7 +289,10 @@ def hull_quality(wrenches: np.ndarray) -> tuple[float, float, str]:
 
     ``epsilon`` is the smallest distance from the origin to a facet plane when the
     origin is strictly inside, else 0; ``volume`` the 6-D volume (0 when the set is
-    flat). Never raises on geometry; shapes are the caller's business.
+    flat: singular values below 1e-9 of the largest). The closure threshold
+    ``CLOSURE_TOL`` is absolute, made for O(1) wrenches like :func:`contact_wrenches`'
+    (any dimension D works the same: ``wrenches`` (n, D)). Never raises on geometry;
+    shapes are the caller's business.
     """
     w = np.asarray(wrenches, dtype=float)
     dim = w.shape[1]
@@ -327,18 +334,22 @@ def linf_epsilon(wrenches: np.ndarray, max_points: int = LINF_MAX_POINTS) -> flo
 
     The Minkowski sum is built one contact at a time and pruned to hull vertices after
     each (in the affine span of the partial sum, which stays flat for the first few
-    contacts). Returns None when a step would hull more than ``max_points`` candidates.
+    contacts). Returns None, before any work, when the unpruned sum would have more than
+    ``max_points`` points, ``(m + 1)^k``: pruning removes almost nothing at these sizes,
+    so the bound is also what the hulls would face, and it is known up front.
     """
     w = np.asarray(wrenches, dtype=float)
-    zero = np.zeros((1, w.shape[2]))
+    k, m, dim = w.shape
+    if float(m + 1) ** k > max_points:
+        log.info("epsilon_linf given up: (%d + 1)^%d candidate points > %d", m, k, max_points)
+        return None
+    zero = np.zeros((1, dim))
     acc = zero
-    for i in range(w.shape[0]):
+    for i in range(k):
         vi = np.concatenate([zero, w[i]], axis=0)
-        candidates = (acc[:, None, :] + vi[None, :, :]).reshape(-1, w.shape[2])
-        if candidates.shape[0] > max_points:
-            log.info("epsilon_linf given up: %d candidate points at contact %d", candidates.shape[0], i)
-            return None
-        acc = _prune_to_vertices(candidates)
+        candidates = (acc[:, None, :] + vi[None, :, :]).reshape(-1, dim)
+        # the last sum goes straight to the quality hull: pruning it first would hull twice
+        acc = candidates if i == k - 1 else _prune_to_vertices(candidates)
     epsilon, _, _ = hull_quality(acc)
     return epsilon
 
