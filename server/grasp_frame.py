@@ -26,6 +26,7 @@ import numpy as np
 
 from server.grasp_decision import GraspDecision, bounding_primitive
 from server.ik import ArmIK, IKResult
+from server.proximity import bounding_object, sphere_query
 from server.kinematics import forward_kinematics, sensor_spheres
 from server.model import PREFIX, ActorModel
 from server.strategies import get_strategy, preshape
@@ -298,19 +299,33 @@ class FrameSearch:
         object query: a coarse scan, then bisection of the first free interval."""
         local = np.einsum("kij,mj->kmi", R, shape.centres)  # (k, m, 3) sensor offsets, world axes
 
-        def colliding(ts: np.ndarray) -> np.ndarray:  # ts (k, s) -> (k, s) bool
+        def colliding(ts: np.ndarray, solid=obj) -> np.ndarray:  # ts (k, s) -> (k, s) bool
             pts = origin[:, None, None, :] + local[:, None, :, :] + ts[:, :, None, None] * back[:, None, None, :]
-            d = obj.query(pts.reshape(-1, 3)).distance.reshape(ts.shape + (-1,))
+            radii = np.broadcast_to(shape.radii, pts.shape[:-1]).reshape(-1)
+            d = sphere_query(solid, pts.reshape(-1, 3), radii)[0].reshape(ts.shape + (-1,))
             return np.any(d < shape.radii, axis=-1)
 
         k = len(R)
-        ts = np.broadcast_to(np.linspace(0.0, reach, RETREAT_SAMPLES), (k, RETREAT_SAMPLES))
-        hits = colliding(ts)
-        first_free = np.where(hits.all(axis=1), RETREAT_SAMPLES - 1, np.argmin(hits, axis=1))
-        hi = ts[np.arange(k), first_free].copy()
-        lo = np.where(first_free > 0, ts[np.arange(k), np.maximum(first_free - 1, 0)], 0.0)
-        search = first_free > 0
-        for _ in range(RETREAT_BISECTIONS if search.any() else 0):
+        rows = np.arange(k)
+        if obj.shape == "mesh":
+            # Coarse scan on the mesh's bounding volume (it contains the mesh, so where it
+            # is free the mesh is too), then bisect on the mesh itself from the start.
+            coarse = bounding_object(obj)
+            ts = np.broadcast_to(np.linspace(0.0, reach, RETREAT_SAMPLES), (k, RETREAT_SAMPLES))
+            hits = colliding(ts, coarse)
+            first_free = np.where(hits.all(axis=1), RETREAT_SAMPLES - 1, np.argmin(hits, axis=1))
+            hi = ts[rows, first_free].copy()
+            lo = np.zeros(k)
+            search = colliding(lo[:, None])[:, 0]
+            hi = np.where(search, hi, 0.0)
+        else:
+            ts = np.broadcast_to(np.linspace(0.0, reach, RETREAT_SAMPLES), (k, RETREAT_SAMPLES))
+            hits = colliding(ts)
+            first_free = np.where(hits.all(axis=1), RETREAT_SAMPLES - 1, np.argmin(hits, axis=1))
+            hi = ts[rows, first_free].copy()
+            lo = np.where(first_free > 0, ts[rows, np.maximum(first_free - 1, 0)], 0.0)
+            search = first_free > 0
+        for _ in range(RETREAT_BISECTIONS + (3 if obj.shape == "mesh" else 0) if search.any() else 0):
             mid = 0.5 * (lo + hi)
             hit = colliding(mid[:, None])[:, 0]
             lo = np.where(search & hit, mid, lo)

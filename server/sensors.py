@@ -28,6 +28,7 @@ from server.errors import ServerError
 from server import hand_kernel
 from server.kinematics import forward_kinematics
 from server.model import FINGER_NAMES, PREFIX, ActorModel
+from server.proximity import sphere_query
 from server.strategies import Strategy, closing_rates
 
 #: A sensor is active when its gap to something is at most this (metres).
@@ -302,10 +303,11 @@ def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
 
     for i, h in enumerate(work):
         flat = centres[i].reshape(-1, 3)
+        radii = np.broadcast_to(h.radius, (k, len(h.radius))).reshape(-1)
         for o, obj in enumerate(objects):
-            q = obj.query(flat)
-            g = q.distance.reshape(k, -1) - h.radius
-            offer(i, g, o, q.closest.reshape(k, -1, 3), q.normal.reshape(k, -1, 3))
+            dist, closest, normal = sphere_query(obj, flat, radii, TOUCH_DISTANCE)
+            g = dist.reshape(k, -1) - h.radius
+            offer(i, g, o, closest.reshape(k, -1, 3), normal.reshape(k, -1, 3))
         if len(static):
             diff = centres[i][:, :, None, :] - static[None, None, :, :3]
             dist = np.linalg.norm(diff, axis=-1)
