@@ -1,0 +1,89 @@
+"""`prehension server`: the motion server (scene, IK, planner, sensors) over ZeroMQ."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import tomllib
+from pathlib import Path
+
+from prehension.cli import CliError, positive_float
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("Run the motion server: it owns the scene (actors, objects, who holds what), "
+                          "ticks it at a fixed rate and right after each frame of an attached glove, "
+                          "publishes model/, posture/, scene and event messages, and takes commands "
+                          "(see docs/commands.md). Stop with Ctrl-C or SIGTERM.")
+    parser.add_argument("--config", metavar="FILE", help="TOML file with any of the options below "
+                        "(bind_pub, bind_cmd, rate, scenario, insecure, [gloves] name = endpoint)")
+    parser.add_argument("--bind-pub", metavar="ENDPOINT", help="PUB socket (default tcp://127.0.0.1:7302)")
+    parser.add_argument("--bind-cmd", metavar="ENDPOINT", help="ROUTER socket for commands (default tcp://127.0.0.1:7303)")
+    parser.add_argument("--glove", action="append", default=[], metavar="NAME=ENDPOINT",
+                        help="subscribe to a glove daemon, e.g. right=tcp://127.0.0.1:7301 (repeatable)")
+    parser.add_argument("--scenario", metavar="FILE", help="scenario TOML to run at start")
+    parser.add_argument("--rate", type=positive_float, help="tick rate in Hz (default 60)")
+    parser.add_argument("--insecure", action="store_true", help="allow binding non-loopback addresses without keys")
+    parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+
+
+def _settings(args: argparse.Namespace) -> dict:
+    cfg: dict = {}
+    if args.config:
+        try:
+            cfg = tomllib.loads(Path(args.config).read_text())
+        except OSError as exc:
+            raise CliError(f"cannot read {args.config}: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise CliError(f"{args.config}: {exc}") from None
+    gloves = dict(cfg.get("gloves", {}))
+    for item in args.glove:
+        name, sep, endpoint = item.partition("=")
+        if not sep or not name or not endpoint:
+            raise CliError(f"--glove wants NAME=ENDPOINT, got {item!r}")
+        gloves[name] = endpoint
+    return {
+        "bind_pub": args.bind_pub or cfg.get("bind_pub", "tcp://127.0.0.1:7302"),
+        "bind_cmd": args.bind_cmd or cfg.get("bind_cmd", "tcp://127.0.0.1:7303"),
+        "rate": float(args.rate or cfg.get("rate", 60.0)),
+        "gloves": gloves,
+        "insecure": bool(args.insecure or cfg.get("insecure", False)),
+        "scenario": args.scenario or cfg.get("scenario"),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s server %(levelname)s %(message)s")
+    settings = _settings(args)
+    import protocol
+    from server.errors import ServerError
+    from server.scenario_file import load_scenario
+    from server.service import MotionServer
+
+    scenario = None
+    if settings["scenario"]:
+        try:
+            scenario = load_scenario(settings["scenario"])
+        except OSError as exc:
+            raise CliError(f"cannot read {settings['scenario']}: {exc.strerror}") from None
+        except ServerError as exc:
+            raise CliError(str(exc)) from None
+    try:
+        service = MotionServer(bind_pub=settings["bind_pub"], bind_cmd=settings["bind_cmd"],
+                               gloves=settings["gloves"], rate=settings["rate"], insecure=settings["insecure"])
+    except ServerError as exc:
+        raise CliError(str(exc)) from None
+    if scenario is not None:
+        text = Path(settings["scenario"]).read_text()
+        reply = service.handle(protocol.Request(0, "run_scenario", {"scenario": text, "filename": settings["scenario"]}))
+        if reply is None or not reply.ok:
+            raise CliError(f"scenario refused: {reply.error.message if reply else 'no reply'}")
+    signal.signal(signal.SIGTERM, lambda *_: service.stop())
+    signal.signal(signal.SIGINT, lambda *_: service.stop())
+    print(f"motion server: publishing on {service.pub_endpoint}, commands on {service.cmd_endpoint}, "
+          f"{settings['rate']:g} Hz, gloves: {', '.join(f'{k}={v}' for k, v in settings['gloves'].items()) or 'none'}",
+          file=sys.stderr, flush=True)
+    service.run()
+    return 0

@@ -1,0 +1,488 @@
+"""The motion server: the only part of `server` that touches ZeroMQ.
+
+One thread, one poller: a ROUTER for commands, one SUB for every glove daemon, a PUB
+for `model/<actor>`, `posture/<actor>`, `scene` and `event`. The scene (pure,
+server/scene.py) advances at a fixed tick, and also right after each frame of an
+attached glove, so a glove frame becomes a published posture within one frame's work.
+
+Faults it survives: malformed or oversized messages on any socket (counted per reason,
+logged at a limited rate, a `bad_request` reply where someone waits for one), commands
+for unknown actors or objects, unreachable targets, a glove that stops sending
+(`glove_stale` after 0.5 s; the hand keeps its posture), a daemon restart (a new
+session: `glove_connected`, resume). A slow subscriber never slows the loop: the PUB
+socket drops for it past its high-water mark.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import zmq
+
+import protocol
+from protocol import ProtocolError
+from server import command_schema as cs
+from server.errors import ServerError
+from server.glove_mapping import GloveMapping, GloveMappingError
+from server.scene import Scene, SceneError
+
+log = logging.getLogger(__name__)
+
+STALE_AFTER_S = 0.5
+MODEL_EVERY_S = 1.0
+SCENE_EVERY_S = 1.0
+MAX_REQUESTS_PER_POLL = 64
+MAX_GLOVE_FRAMES_PER_POLL = 512
+PUB_HWM = 1000
+WAIT_TIMEOUT_S = 30.0
+#: The live hand lets go of what it holds when the glove opens past this (0 fist … 1 flat).
+RELEASE_OPENNESS = 0.8
+
+
+class ServiceError(ServerError):
+    """Bad service configuration (an unusable endpoint, a refused bind)."""
+
+
+def check_bind(endpoint: str, insecure: bool, keys: Any = None) -> None:
+    """Refuse binding a non-loopback address without keys, unless ``insecure``."""
+    if not endpoint.startswith("tcp://"):
+        return
+    host = endpoint[len("tcp://"):].rsplit(":", 1)[0].strip("[]")
+    if host in ("127.0.0.1", "localhost", "::1") or host.startswith("127."):
+        return
+    if keys is None and not insecure:
+        raise ServiceError(f"refusing to bind {endpoint} without CURVE keys: use --keys DIR, or --insecure "
+                           "to accept unauthenticated clients on that network")
+
+
+class _RateLimitedLog:
+    def __init__(self, every_s: float = 5.0):
+        self.every_s, self.last = every_s, {}
+
+    def warn(self, key: str, msg: str, *args) -> None:
+        now = time.monotonic()
+        if now - self.last.get(key, -1e9) >= self.every_s:
+            self.last[key] = now
+            log.warning(msg, *args)
+
+
+@dataclass
+class _Glove:
+    name: str
+    session: str | None = None
+    last_seq: int = -1
+    last_rx: float = 0.0
+    stale: bool = False
+    frames: int = 0
+    attached: tuple[str, str] | None = None  # (actor, side)
+    mapping: GloveMapping = field(default_factory=GloveMapping)
+
+
+@dataclass
+class _Wait:
+    envelope: list[bytes]
+    request_id: Any
+    actor: str
+    object: str
+    deadline: float
+    started: float
+    result: dict
+
+
+class MotionServer:
+    """The service. ``run()`` blocks until ``stop()`` (or a signal) or ``duration``."""
+
+    def __init__(self, *, bind_pub: str = "tcp://127.0.0.1:7302", bind_cmd: str = "tcp://127.0.0.1:7303",
+                 gloves: dict[str, str] | None = None, rate: float = 60.0, insecure: bool = False,
+                 max_size: int = protocol.DEFAULT_MAX_SIZE, context: zmq.Context | None = None):
+        if not rate > 0:
+            raise ServiceError("rate must be > 0")
+        for ep in (bind_pub, bind_cmd):
+            check_bind(ep, insecure)
+        self.rate = float(rate)
+        self.max_size = max_size
+        self.scene = Scene(epoch_ns=time.time_ns())
+        self.ctx = context or zmq.Context.instance()
+        self.pub = self.ctx.socket(zmq.PUB)
+        self.pub.setsockopt(zmq.SNDHWM, PUB_HWM)
+        self.pub.setsockopt(zmq.LINGER, 0)
+        self.router = self.ctx.socket(zmq.ROUTER)
+        self.router.setsockopt(zmq.LINGER, 0)
+        self.router.setsockopt(zmq.ROUTER_MANDATORY, 0)
+        self.sub = self.ctx.socket(zmq.SUB)
+        self.sub.setsockopt(zmq.SUBSCRIBE, b"hand/")
+        self.sub.setsockopt(zmq.RCVHWM, 1000)
+        self.sub.setsockopt(zmq.LINGER, 0)
+        try:
+            self.pub.bind(bind_pub)
+            self.router.bind(bind_cmd)
+        except zmq.ZMQError as exc:
+            self.close()
+            raise ServiceError(f"cannot bind: {exc}") from None
+        self.pub_endpoint = self.pub.getsockopt_string(zmq.LAST_ENDPOINT)
+        self.cmd_endpoint = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
+        self.gloves: dict[str, _Glove] = {}
+        self.glove_endpoints: dict[str, str] = {}
+        for name, endpoint in (gloves or {}).items():
+            self._subscribe_glove(name, endpoint)
+        self.timeline: list[tuple[float, cs.Command]] = []
+        self.waits: list[_Wait] = []
+        self.drops: collections.Counter = collections.Counter()
+        self.counts = collections.Counter()
+        self.latency_ns: collections.deque = collections.deque(maxlen=2000)
+        self.tick_times: collections.deque = collections.deque(maxlen=int(rate) * 2 + 2)
+        self._limit = _RateLimitedLog()
+        self._last_model: dict[str, float] = {}
+        self._last_scene = -1e9
+        self._events: list[protocol.Event] = []
+        self._stopping = False
+        self.started = time.monotonic()
+
+    # -- lifecycle --------------------------------------------------------------------
+
+    def stop(self) -> None:
+        self._stopping = True
+
+    def close(self) -> None:
+        for s in (self.pub, self.router, self.sub):
+            s.close(0)
+
+    def run(self, duration: float | None = None) -> None:
+        poller = zmq.Poller()
+        poller.register(self.router, zmq.POLLIN)
+        poller.register(self.sub, zmq.POLLIN)
+        period = 1.0 / self.rate
+        next_tick = time.monotonic()
+        end = None if duration is None else time.monotonic() + duration
+        try:
+            while not self._stopping and (end is None or time.monotonic() < end):
+                timeout_ms = max(0.0, (next_tick - time.monotonic()) * 1000.0)
+                events = dict(poller.poll(timeout_ms))
+                if self.router in events:
+                    self._drain_requests()
+                if self.sub in events:
+                    self._drain_gloves()
+                now = time.monotonic()
+                if now >= next_tick:
+                    self.tick(period)
+                    next_tick += period
+                    if now - next_tick > 5 * period:  # fell behind: do not try to catch up
+                        self.counts["ticks_skipped"] += int((now - next_tick) / period)
+                        next_tick = now + period
+        finally:
+            self.close()
+
+    # -- the tick -----------------------------------------------------------------------
+
+    def tick(self, dt: float) -> None:
+        t0 = time.perf_counter()
+        now = time.monotonic()
+        self._run_timeline()
+        try:
+            self.scene.step(dt)
+        except ServerError as exc:  # a scene bug must not stop the service
+            self._limit.warn("step", "scene step failed: %s", exc)
+            self.drops["scene_step_error"] += 1
+        self._check_gloves(now)
+        self._check_waits(now)
+        self._publish_all(now)
+        self.tick_times.append(now)
+        self.counts["ticks"] += 1
+        self.counts["tick_us_total"] += int((time.perf_counter() - t0) * 1e6)
+
+    def _publish_all(self, now: float) -> None:
+        for event in self._events + self.scene.drain_events():
+            self._send(event)
+        self._events = []
+        for name in self.scene.actor_names():
+            if now - self._last_model.get(name, -1e9) >= MODEL_EVERY_S:
+                self._send(self.scene.model_message(name))
+                self._last_model[name] = now
+        for gone in set(self._last_model) - set(self.scene.actor_names()):
+            del self._last_model[gone]
+        if self.scene.take_changed() or now - self._last_scene >= SCENE_EVERY_S:
+            self._send(self.scene.scene_message())
+            self._last_scene = now
+        for posture in self.scene.posture_messages():
+            self._send(posture)
+
+    def _event(self, event: protocol.Event) -> None:
+        """A service event (gloves, timeline errors), published with the scene's."""
+        self._events.append(event)
+
+    def _send(self, message) -> None:
+        try:
+            self.pub.send_multipart(protocol.encode(message), zmq.NOBLOCK, copy=False)
+            self.counts["messages_out"] += 1
+            if isinstance(message, protocol.Posture):
+                self.counts["postures_out"] += 1
+        except zmq.Again:
+            self.drops["pub_full"] += 1
+        except ProtocolError as exc:
+            self.drops["encode_error"] += 1
+            self._limit.warn("encode", "cannot encode %s: %s", type(message).__name__, exc)
+
+    # -- gloves -------------------------------------------------------------------------
+
+    def _subscribe_glove(self, name: str, endpoint: str) -> None:
+        if not isinstance(endpoint, str) or "://" not in endpoint:
+            raise ServiceError(f"glove {name!r}: bad endpoint {endpoint!r}")
+        try:
+            self.sub.connect(endpoint)
+        except zmq.ZMQError as exc:
+            raise ServiceError(f"glove {name!r}: cannot connect {endpoint}: {exc}") from None
+        self.glove_endpoints[name] = endpoint
+        self.gloves.setdefault(name, _Glove(name))
+
+    def _drain_gloves(self) -> None:
+        newest: dict[str, protocol.Hand] = {}
+        for _ in range(MAX_GLOVE_FRAMES_PER_POLL):
+            try:
+                frames = self.sub.recv_multipart(zmq.NOBLOCK, copy=True)
+            except zmq.Again:
+                break
+            self.counts["glove_frames_in"] += 1
+            try:
+                msg = protocol.decode(frames, max_size=self.max_size)
+            except ProtocolError as exc:
+                self.drops[f"glove_{exc.reason}"] += 1
+                self._limit.warn("glove_bad", "dropped a bad glove frame: %s", exc)
+                continue
+            if not isinstance(msg, protocol.Hand):
+                self.drops["glove_not_hand"] += 1
+                continue
+            newest[msg.glove] = msg  # a lagging loop keeps only the newest frame per glove
+        now = time.monotonic()
+        for msg in newest.values():
+            self._glove_frame(msg, now)
+
+    def _glove_frame(self, msg: protocol.Hand, now: float) -> None:
+        g = self.gloves.setdefault(msg.glove, _Glove(msg.glove))
+        if g.session != msg.session:
+            g.session, g.last_seq = msg.session, -1
+            self._event(protocol.Event("glove_connected", time.time_ns(),
+                                                      {"glove": msg.glove, "session": msg.session}))
+        elif msg.seq <= g.last_seq:
+            self.drops["glove_out_of_order"] += 1
+            return
+        g.last_seq, g.last_rx, g.frames = msg.seq, now, g.frames + 1
+        g.stale = False
+        if g.attached is None:
+            return
+        actor, side = g.attached
+        try:
+            base = self.scene.actors[actor].base
+            target = g.mapping.hand_target(msg.values, base)
+            flexion = g.mapping.flexion(msg.values)
+            self.scene.drive_hand(actor, side, target, flexion)
+            self._live_hold(actor, side, g.mapping.openness(msg.values))
+        except (SceneError, GloveMappingError, KeyError) as exc:
+            self.drops["glove_drive_error"] += 1
+            self._limit.warn("drive", "glove %s cannot drive %s/%s: %s", msg.glove, actor, side, exc)
+            return
+        posture = self.scene.posture_message(actor)
+        posture = dataclasses.replace(posture, source=protocol.SourceFrame(msg.glove, msg.seq, msg.t_capture_ns))
+        self._send(posture)
+        for event in self.scene.drain_events():
+            self._send(event)
+        if self.scene.take_changed():
+            self._send(self.scene.scene_message())
+        self.latency_ns.append(time.time_ns() - msg.t_capture_ns)
+
+    def _live_hold(self, actor: str, side: str, openness: float) -> None:
+        """A live hand whose contacts hold an object grasps it; opening releases it."""
+        hold = getattr(self.scene, "live_hold", None)
+        if hold is not None:
+            hold(actor, side, release=openness >= RELEASE_OPENNESS)
+
+    def _check_gloves(self, now: float) -> None:
+        for g in self.gloves.values():
+            if g.session is not None and not g.stale and now - g.last_rx > STALE_AFTER_S:
+                g.stale = True
+                self._event(protocol.Event("glove_stale", time.time_ns(),
+                                                          {"glove": g.name, "silent_s": round(now - g.last_rx, 3)}))
+
+    # -- commands ----------------------------------------------------------------------
+
+    def _drain_requests(self) -> None:
+        for _ in range(MAX_REQUESTS_PER_POLL):
+            try:
+                frames = self.router.recv_multipart(zmq.NOBLOCK, copy=True)
+            except zmq.Again:
+                return
+            self.counts["requests_in"] += 1
+            if len(frames) < 2:
+                self.drops["cmd_no_envelope"] += 1
+                continue
+            envelope, payload = frames[:-1], frames[-1]
+            if len(payload) > self.max_size:
+                self.drops["cmd_too_large"] += 1
+                self._reply(envelope, protocol.Reply.failure(None, "bad_request", "message too large"))
+                continue
+            try:
+                request = protocol.decode_request(payload, max_size=self.max_size)
+            except ProtocolError as exc:
+                self.drops[f"cmd_{exc.reason}"] += 1
+                self._limit.warn("cmd_bad", "bad request: %s", exc)
+                self._reply(envelope, protocol.Reply.from_error(getattr(exc, "request_id", None), exc))
+                continue
+            reply = self.handle(request, envelope)
+            if reply is not None:
+                self._reply(envelope, reply)
+
+    def _reply(self, envelope: list[bytes], reply: protocol.Reply) -> None:
+        try:
+            self.router.send_multipart([*envelope, protocol.encode_reply(reply)], zmq.NOBLOCK)
+            self.counts["replies_out"] += 1
+        except (zmq.Again, zmq.ZMQError):
+            self.drops["reply_undeliverable"] += 1
+        except ProtocolError as exc:  # a result we cannot encode is our bug: say so
+            self._limit.warn("reply", "cannot encode reply: %s", exc)
+            self.router.send_multipart([*envelope, protocol.encode_reply(
+                protocol.Reply.failure(reply.id, "internal", "reply could not be encoded"))], zmq.NOBLOCK)
+
+    def handle(self, request: protocol.Request, envelope: list[bytes] | None = None) -> protocol.Reply | None:
+        """Carry out one request; None when the reply is deferred (grasp with wait)."""
+        try:
+            command = cs.parse_command(request.cmd, _thaw(request.args))
+            result = self._dispatch(command, request, envelope)
+            if result is None:
+                return None
+            return protocol.Reply.success(request.id, _wire(result))
+        except (cs.CommandError, SceneError, ServiceError) as exc:
+            code = getattr(exc, "code", "bad_request")
+            self.counts[f"error_{code}"] += 1
+            return protocol.Reply.failure(request.id, code, getattr(exc, "message", str(exc)))
+        except ServerError as exc:
+            return protocol.Reply.failure(request.id, "bad_request", str(exc))
+        except Exception as exc:  # never let one command take the service down
+            log.exception("command %s failed", request.cmd)
+            return protocol.Reply.failure(request.id, "internal", f"{type(exc).__name__}: {exc}")
+
+    def _dispatch(self, c: cs.Command, request: protocol.Request, envelope) -> dict | None:
+        if isinstance(c, cs.Ping):
+            return {"pong": True, "t_ns": time.time_ns()}
+        if isinstance(c, cs.Stats):
+            return self.stats()
+        if isinstance(c, cs.Describe):
+            return {"actors": self.scene.actor_names(), "objects": self.scene.object_names(),
+                    "gloves": {n: {"endpoint": self.glove_endpoints.get(n), "attached": g.attached,
+                                   "session": g.session, "stale": g.stale} for n, g in self.gloves.items()},
+                    "rate_hz": self.rate, "pub": self.pub_endpoint, "commands": cs.command_catalog()}
+        if isinstance(c, cs.AttachGlove):
+            if c.actor not in self.scene.actors:
+                raise SceneError("unknown_actor", f"unknown actor {c.actor!r}")
+            if c.glove not in self.glove_endpoints:
+                if c.endpoint is None:
+                    raise SceneError("bad_request", f"glove {c.glove!r} is unknown: give its endpoint")
+                self._subscribe_glove(c.glove, c.endpoint)
+            for g in self.gloves.values():  # one glove per hand
+                if g.attached == (c.actor, c.side):
+                    g.attached = None
+            self.gloves[c.glove].attached = (c.actor, c.side)
+            return {"attached": {"glove": c.glove, "actor": c.actor, "side": c.side}}
+        if isinstance(c, cs.DetachGlove):
+            if c.actor not in self.scene.actors:
+                raise SceneError("unknown_actor", f"unknown actor {c.actor!r}")
+            detached = []
+            for g in self.gloves.values():
+                if g.attached and g.attached[0] == c.actor and (c.side is None or g.attached[1] == c.side):
+                    detached.append(g.name)
+                    g.attached = None
+            return {"detached": detached}
+        if isinstance(c, cs.RunScenario):
+            scenario = c.parsed
+            for setup in scenario.setup_commands():
+                self.scene.apply(setup)
+            t0 = self.scene.time
+            self.timeline.extend((t0 + at, cmd) for at, cmd in scenario.timeline)
+            self.timeline.sort(key=lambda item: item[0])
+            return {"scheduled": len(scenario.timeline), "duration_s": scenario.duration}
+        if isinstance(c, cs.Reset):
+            for g in self.gloves.values():
+                g.attached = None
+            self.timeline.clear()
+        result = self.scene.apply(c)
+        if isinstance(c, cs.Grasp) and c.wait:
+            self.waits.append(_Wait(envelope or [], request.id, c.actor, c.object,
+                                    time.monotonic() + c.duration + WAIT_TIMEOUT_S, time.monotonic(), result))
+            return None
+        return result
+
+    def _run_timeline(self) -> None:
+        while self.timeline and self.timeline[0][0] <= self.scene.time:
+            _, command = self.timeline.pop(0)
+            try:
+                self.scene.apply(command)
+            except ServerError as exc:
+                self._event(protocol.Event("error", time.time_ns(),
+                                                          {"cmd": command.cmd, "message": str(exc)}))
+
+    def _check_waits(self, now: float) -> None:
+        keep = []
+        for w in self.waits:
+            holders = [a for a, _ in self.scene.holders(w.object)] if w.object in self.scene.object_names() else []
+            result = w.result
+            if w.actor in holders:
+                record = self._grasp_record(w.actor, w.object)
+                self._reply(w.envelope, protocol.Reply.success(w.request_id, _wire({**result, "held": True, **record})))
+            elif now > w.deadline or (self.scene.idle() and w.actor not in holders and now - w.started > 0.5):
+                self._reply(w.envelope, protocol.Reply.failure(w.request_id, "unreachable",
+                                                               f"{w.actor} did not get hold of {w.object}"))
+            else:
+                keep.append(w)
+        self.waits = keep
+
+    def _grasp_record(self, actor: str, obj: str) -> dict:
+        for record in reversed(getattr(self.scene, "grasps", [])):
+            if record.get("actor") == actor and record.get("object") == obj:
+                return {"grasp": record}
+        return {}
+
+    # -- stats --------------------------------------------------------------------------
+
+    def stats(self) -> dict:
+        times = list(self.tick_times)
+        rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 2 and times[-1] > times[0] else 0.0
+        lat = np.array(self.latency_ns, dtype=float) / 1e6
+        pct = {f"p{p}": float(np.percentile(lat, p)) for p in (50, 90, 99)} if lat.size else {}
+        ticks = max(self.counts["ticks"], 1)
+        return {"uptime_s": time.monotonic() - self.started, "tick_rate_hz": rate, "rate_hz": self.rate,
+                "ticks": self.counts["ticks"], "ticks_skipped": self.counts["ticks_skipped"],
+                "tick_ms_mean": self.counts["tick_us_total"] / ticks / 1000,
+                "frames_in": self.counts["glove_frames_in"], "postures_out": self.counts["postures_out"],
+                "messages_out": self.counts["messages_out"], "requests_in": self.counts["requests_in"],
+                "drops": dict(self.drops), "drops_total": sum(self.drops.values()),
+                "latency_capture_to_publish_ms": pct, "actors": len(self.scene.actors),
+                "gloves": {n: {"frames": g.frames, "stale": g.stale, "attached": g.attached}
+                           for n, g in self.gloves.items()}}
+
+
+def _thaw(value):
+    """protocol's read-only maps and tuples back to plain dicts and lists."""
+    if isinstance(value, dict) or hasattr(value, "items"):
+        return {k: _thaw(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_thaw(v) for v in value]
+    return value
+
+
+def _wire(value):
+    """Results to msgpack-friendly values (numpy to lists, tuples to lists)."""
+    if isinstance(value, dict) or hasattr(value, "items"):
+        return {str(k): _wire(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_wire(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
