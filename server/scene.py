@@ -46,7 +46,7 @@ from server.model import ActorModel, FINGER_NAMES, HAND_DOFS, PREFIX, SIDES, bui
 from server.motion import JointTrajectory
 from server.objects import SolidObject, make_object
 from server.sensors import ClosingHand, close_hands
-from server.strategies import get_strategy, preshape
+from server.strategies import STRATEGIES as _STRATEGIES, get_strategy, preshape
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +61,10 @@ APPROACH_DISTANCE = 0.03
 APPROACH_FRACTION = 0.25
 #: Friction coefficient of the grasp quality (as server.grasping).
 MU = 0.5
+#: Friction-cone edges of the scene's grasp quality: 4 instead of the default 8 keeps
+#: the 6-D hull of a two-hand wrap (40 contacts) near 0.1 s instead of 0.5 s; epsilon
+#: comes out ~10 % lower (an inner approximation of the cone).
+QUALITY_EDGES = 4
 #: The offered hand of a handshake, in the offering actor's body frame, per metre of
 #: height (right hand; the left mirrors y): in front of the navel, near the midline.
 HANDSHAKE_POSITION_PER_H = (0.235, -0.045, 0.57)
@@ -123,6 +127,7 @@ class HandTimeline:
     grasp_id: int | None = None
     active: np.ndarray | None = None  # sensor indices touching (model order)
     home: np.ndarray | None = None  # (11,) arm degrees before the grasp
+    pre: np.ndarray | None = None  # (11,) arm degrees at the pre-grasp pose (retreat path)
     reserved: bool = False  # a job will use this hand later (handshake)
 
     def busy(self) -> bool:
@@ -146,6 +151,8 @@ class Actor:
         self.seq = 0
         self.contact_mask = np.array([not n.endswith(EXCLUDED_SENSOR) for n in model.sensor_names])
         self._volume_objects = [make_object(v.shape, v.params) for v in model.volumes]
+        self.version = 0  # +1 at every posture change
+        self._volumes_version = -1
         self.refresh()
 
     def refresh(self) -> None:
@@ -153,14 +160,17 @@ class Actor:
         self.frames = forward_kinematics(self.model, self.q, self.base)
         self.spheres = sensor_spheres(self.model, self.frames)
         self.volume_pose = volume_poses(self.model, self.frames, self.base)
-        for obj, pose in zip(self._volume_objects, self.volume_pose):
-            obj.pose = pose
+        self.version += 1
 
     def hand_center(self, side: str) -> np.ndarray:
         return self.frames.pose(self.model.hand_center_joint(side))
 
     def volumes(self, exclude: str | None = None) -> list[tuple[str, SolidObject]]:
         """(name, object) of the body volumes, world-posed; ``exclude`` a volume name."""
+        if self._volumes_version != self.version:  # posed lazily: most frames never ask
+            for obj, pose in zip(self._volume_objects, self.volume_pose):
+                obj.pose = pose
+            self._volumes_version = self.version
         return [(f"{self.name}.{v.name}", o) for v, o in zip(self.model.volumes, self._volume_objects)
                 if v.name != exclude]
 
@@ -757,6 +767,7 @@ class Scene:
             q1 = preshape(a.model, side, st, q1)
             dofs = np.concatenate([arm, hand_dofs])
             h.home = a.q[arm].copy()
+            h.pre = job.pre_targets[side].copy() if job.pre_targets else None
             h.phase, h.object, h.reserved = "reaching", job.object, False
             h.motion = JointTrajectory(a.q[dofs], q1[dofs], self.time, first, job.profile, job.n)
             h.motion_dofs = dofs
@@ -840,12 +851,12 @@ class Scene:
             self._fail(job, a, f"{name!r} is gone")
             return
         contacts = [c for h in job.closing.hands for c in h.contacts if c.target == f"object:{name}"]
-        quality = quality_soft = None
+        quality_soft = None
         if contacts and self.quality:
             pts = np.array([c.point for c in contacts])
             nrm = np.array([c.normal for c in contacts])
-            quality = grasp_quality(pts, nrm, obj.center, float(obj.bounding_radius), mu=MU, model="hard")
-            quality_soft = grasp_quality(pts, nrm, obj.center, float(obj.bounding_radius), mu=MU, model="soft")
+            quality_soft = grasp_quality(pts, nrm, obj.center, float(obj.bounding_radius), mu=MU,
+                                         edges=QUALITY_EDGES, model="soft")
         holders = self.held_by.setdefault(name, [])
         for side, hres in zip(job.sides, job.closing.hands):
             h = a.hands[side]
@@ -861,8 +872,8 @@ class Scene:
             "strategy": job.strategy, "decision": job.decision.to_dict() if job.decision else None,
             "contacts": [{"hand": h.label, **c.to_dict()} for h in job.closing.hands for c in h.contacts],
             "object_contacts": len(contacts), "complete": job.closing.complete,
-            "quality": quality.to_dict() if quality else None,
-            "quality_soft": quality_soft.to_dict() if quality_soft else None, "holds": holds,
+            "quality": quality_soft.to_dict() if quality_soft else None, "quality_edges": QUALITY_EDGES,
+            "holds": holds,
             "max_penetration_m": max(0.0, max((h.max_penetration for h in job.closing.hands), default=0.0)),
         }
         self.grasps.append(record)
@@ -890,18 +901,31 @@ class Scene:
         hands = [a.hands[s] for s in job.sides]
         if any(h.motion is not None and not h.motion.done(t) for h in hands):
             return
-        if job.stage == "opening":
+        if job.stage == "opening":  # back out along the approach first, if there was one
+            span = max(job.end - t, 2e-3)
             for side, h in zip(job.sides, hands):
                 arm = a.model.arm_dofs(side)
+                if h.pre is not None:
+                    h.motion = JointTrajectory(a.q[arm], h.pre, t, span * APPROACH_FRACTION, "poly", 1)
+                    h.motion_dofs = arm
+            job.stage = "backing"
+            if any(h.motion is not None for h in hands):
+                return
+        if job.stage == "backing":
+            span = max(job.end - t, 1e-3)
+            for side, h in zip(job.sides, hands):
+                arm, hand_dofs = a.model.arm_dofs(side), a.model.hand_dofs(side)
                 home = h.home if h.home is not None else a.q[arm]
-                h.motion = JointTrajectory(a.q[arm], home, t, max(job.end - t, 1e-3), "poly", 1)
-                h.motion_dofs = arm
+                dofs = np.concatenate([arm, hand_dofs])
+                h.motion = JointTrajectory(a.q[dofs], np.concatenate([home, np.zeros(len(hand_dofs))]), t, span,
+                                           "poly", 1)
+                h.motion_dofs = dofs
             job.stage = "retreating"
             return
         for h in hands:
             h.motion = None
-            h.phase, h.object, h.strategy, h.relative, h.part, h.active, h.grasp_id = \
-                "idle", None, None, None, None, None, None
+            h.phase, h.object, h.strategy, h.relative, h.part, h.active, h.grasp_id, h.pre = \
+                "idle", None, None, None, None, None, None, None
         job.stage = "done"
         self._event("released", {"actor": a.name, "object": job.object, "hands": list(job.sides),
                                  "reason": job.reason})
@@ -920,8 +944,10 @@ class Scene:
             h.phase = "releasing"
             h.reserved = False
             dofs = a.model.hand_dofs(s)
-            h.motion = JointTrajectory(a.q[dofs], np.zeros(len(dofs)), self.time, RELEASE_OPEN_FRACTION * duration,
-                                       profile, n)
+            # open to the strategy's preshape, the hand that was clear of the object
+            opened = preshape(a.model, s, get_strategy(h.strategy), a.q)[dofs] if h.strategy in _STRATEGIES \
+                else np.zeros(len(dofs))
+            h.motion = JointTrajectory(a.q[dofs], opened, self.time, RELEASE_OPEN_FRACTION * duration, profile, n)
             h.motion_dofs = dofs
         self._changed = True
         obj = next(iter(objects)) if len(objects) == 1 else None

@@ -1,0 +1,245 @@
+"""Headless scenario runs and the recording file format (docs/scenes.md).
+
+``run_scenario(scenario, out_dir, rate)`` plays a :class:`~server.scenario_file.Scenario`
+at a fixed simulated rate as fast as the machine goes, and writes
+
+* ``recording.prec``: the protocol messages (``model``, ``posture``, ``scene``,
+  ``event``) in the order they would have been published;
+* ``summary.json``: events, one record per grasp (contacts, quality), the deepest
+  sensor penetration of every frame.
+
+Recording format, version 1 (append-only, crash-safe: a cut file loses at most its
+last frame): one header line of UTF-8 JSON ending in ``\\n``
+(``{"format": "prehension-recording", "version": 1, ...}``), then a msgpack stream of
+2-element arrays ``[topic (str), payload (bin)]`` where ``payload`` is exactly the
+frame-1 bytes of the ZeroMQ message, so ``protocol.decode([topic.encode(), payload])``
+reads it. Times (``t_ns``) are simulated nanoseconds since the start of the run.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterator
+
+import msgpack
+
+import protocol
+from server.errors import ServerError
+from server.scenario_file import Scenario
+from server.scene import Scene, SceneError
+
+log = logging.getLogger(__name__)
+
+FORMAT = "prehension-recording"
+VERSION = 1
+DEFAULT_RATE = 60.0
+#: A scene message at least this often (simulated seconds), as the server does.
+SCENE_PERIOD = 1.0
+
+
+class RecordingError(ServerError):
+    """A recording file that cannot be read (bad header, corrupt frames)."""
+
+
+class RecordingWriter:
+    """Appends protocol messages to a recording file (see the module docstring)."""
+
+    def __init__(self, path: str | Path, header: dict | None = None):
+        self.path = Path(path)
+        self._file = open(self.path, "wb")
+        head = {"format": FORMAT, "version": VERSION, **(header or {})}
+        self._file.write(json.dumps(head, sort_keys=True).encode() + b"\n")
+        self.count = 0
+
+    def write(self, message: protocol.Message) -> None:
+        topic, payload = protocol.encode(message)
+        self._file.write(msgpack.packb([topic.decode("ascii"), payload], use_bin_type=True))
+        self.count += 1
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "RecordingWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_header(path: str | Path) -> dict:
+    with open(path, "rb") as f:
+        return _header(f.readline(), path)
+
+
+def _header(line: bytes, path) -> dict:
+    try:
+        head = json.loads(line)
+    except ValueError:
+        raise RecordingError(f"{path}: not a recording (bad header line)") from None
+    if not isinstance(head, dict) or head.get("format") != FORMAT:
+        raise RecordingError(f"{path}: not a recording (format is not {FORMAT!r})")
+    if head.get("version") != VERSION:
+        raise RecordingError(f"{path}: recording version {head.get('version')!r} is not supported")
+    return head
+
+
+def read_recording(path: str | Path, max_size: int = 16 << 20) -> Iterator[protocol.Message]:
+    """Yield the messages of a recording in order. A truncated last frame is dropped (the
+    file of a crashed run); anything else malformed raises :class:`RecordingError`."""
+    with open(path, "rb") as f:
+        _header(f.readline(), path)
+        unpacker = protocol.stream_unpacker(max_size)
+        while True:
+            chunk = f.read(1 << 16)
+            if not chunk:
+                break
+            unpacker.feed(chunk)
+            for item in unpacker:
+                if not (isinstance(item, list) and len(item) == 2 and isinstance(item[0], str)
+                        and isinstance(item[1], bytes)):
+                    raise RecordingError(f"{path}: frame {item!r:.60} is not [topic, payload]")
+                try:
+                    yield protocol.decode([item[0].encode("ascii"), item[1]], max_size=max_size)
+                except protocol.ProtocolError as exc:
+                    raise RecordingError(f"{path}: bad message: {exc}") from None
+
+
+@dataclass(frozen=True)
+class RunResult:
+    frames: int
+    sim_time: float
+    wall_time: float
+    messages: int
+    errors: int
+    summary: dict
+
+
+def run_scenario(scenario: Scenario, out_dir: str | Path | None, rate: float | None = None, *,
+                 progress: Callable[[int, float, float], None] | None = None, quality: bool = True,
+                 check_penetration: bool = True) -> RunResult:
+    """Run ``scenario`` at ``rate`` Hz (default: the file's ``rate``, else 60) for its
+    ``duration``; write ``recording.prec`` and ``summary.json`` into ``out_dir`` (None: write
+    nothing). A timeline command the scene refuses becomes an ``error`` event (with the
+    file line) and the run goes on. ``progress(frame, sim_time, wall_time)`` is called
+    about once per simulated second.
+    """
+    rate = float(rate or scenario.rate or DEFAULT_RATE)
+    if not (math.isfinite(rate) and rate > 0):
+        raise ServerError(f"rate must be > 0 Hz, got {rate}")
+    dt = 1.0 / rate
+    frames = max(1, int(math.ceil(scenario.duration * rate - 1e-9)))
+    scene = Scene(quality=quality)
+    out = Path(out_dir) if out_dir is not None else None
+    writer = None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        writer = RecordingWriter(out / "recording.prec", {"scenario": scenario.name or Path(scenario.filename).name,
+                                                          "rate": rate, "frames": frames + 1})
+    errors: list[dict] = []
+    penetration: list[float] = []
+    deepest = (0.0, None, 0.0)
+    timeline = list(zip(scenario.timeline, scenario.timeline_lines))
+    setup = list(scenario.setup_commands())
+    messages = 0
+    known_models: set[str] = set()
+    last_posture: dict[str, tuple[int, float]] = {}
+    last_scene = -math.inf
+    wall0 = time.perf_counter()
+
+    def emit(msg: protocol.Message) -> None:
+        nonlocal messages
+        messages += 1
+        if writer is not None:
+            writer.write(msg)
+
+    def run_command(command, line: int | None) -> None:
+        try:
+            scene.apply(command)
+        except SceneError as exc:
+            where = f"{scenario.filename}:{line}" if line else scenario.filename
+            errors.append({"time": round(scene.time, 9), "line": line, "code": exc.code, "message": exc.message})
+            scene._event("error", {"code": exc.code, "message": exc.message, "cmd": command.cmd, "where": where})
+            log.warning("%s: %s: %s", where, command.cmd, exc.message)
+
+    def publish(frame: int) -> None:
+        nonlocal last_scene, deepest
+        for name in scene.actor_names():
+            if name not in known_models:
+                emit(scene.model_message(name))
+                known_models.add(name)
+        known_models.intersection_update(scene.actor_names())
+        for event in scene.drain_events():
+            emit(event)
+        moved = False
+        for name, actor in scene.actors.items():
+            seen = last_posture.get(name)
+            if seen is None or seen[0] != actor.version or scene.time - seen[1] >= SCENE_PERIOD - 1e-9:
+                emit(scene.posture_message(name))
+                last_posture[name] = (actor.version, scene.time)
+                moved = moved or seen is None or seen[0] != actor.version
+        changed = scene.take_changed()
+        if changed or scene.time - last_scene >= SCENE_PERIOD - 1e-9:
+            emit(scene.scene_message())
+            last_scene = scene.time
+        if check_penetration:
+            if moved or changed or not penetration:
+                depth, where = scene.max_penetration()
+            else:  # nothing moved: the same as the previous frame
+                depth, where = penetration[-1], None
+            penetration.append(round(depth, 9))
+            if depth > deepest[0]:
+                deepest = (depth, where, scene.time)
+
+    try:
+        for command in setup:
+            run_command(command, None)
+        frame = 0
+        while True:
+            while timeline and timeline[0][0][0] <= scene.time + 1e-9:
+                (_, command), line = timeline.pop(0)
+                run_command(command, line)
+            publish(frame)
+            if progress and frame % max(1, int(round(rate))) == 0:
+                progress(frame, scene.time, time.perf_counter() - wall0)
+            if frame >= frames:
+                break
+            scene.step(dt)
+            frame += 1
+    finally:
+        if writer is not None:
+            writer.close()
+    wall = time.perf_counter() - wall0
+    summary = {
+        "scenario": scenario.name, "file": scenario.filename, "rate_hz": rate, "frames": frames + 1,
+        "sim_time_s": round(scene.time, 9), "wall_time_s": wall,
+        "events": [{"time": round(e.time, 9), "kind": e.kind, **_jsonable(e.details)} for e in scene.events],
+        "errors": errors,
+        "grasps": _jsonable(scene.grasps),
+        "max_penetration_m": deepest[0], "max_penetration_where": deepest[1],
+        "max_penetration_time_s": round(deepest[2], 9),
+        "penetration_per_frame_m": penetration,
+    }
+    if out is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    return RunResult(frames + 1, scene.time, wall, messages, len(errors), summary)
+
+
+def _jsonable(value):
+    import numpy as np
+
+    if isinstance(value, dict) or hasattr(value, "items"):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
