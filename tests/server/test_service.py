@@ -1,0 +1,152 @@
+"""The motion server as a real process over TCP on 127.0.0.1."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import msgpack
+import pytest
+import zmq
+
+import protocol
+from tests.conftest import ROOT, cli_env
+
+pytestmark = pytest.mark.e2e
+
+
+def free_ports(n):
+    socks = [socket.socket() for _ in range(n)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+class Client:
+    def __init__(self, ctx, endpoint):
+        self.sock = ctx.socket(zmq.REQ)
+        self.sock.setsockopt(zmq.RCVTIMEO, 30000)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.connect(endpoint)
+        self.n = 0
+
+    def call(self, cmd, **args):
+        self.n += 1
+        self.sock.send(protocol.encode_request(protocol.Request(self.n, cmd, args)))
+        reply = protocol.decode_reply(self.sock.recv())
+        assert reply.id == self.n
+        return reply
+
+
+@pytest.fixture
+def server():
+    pub, cmd = free_ports(2)
+    proc = subprocess.Popen([sys.executable, "-m", "prehension", "server", "--bind-pub", f"tcp://127.0.0.1:{pub}",
+                             "--bind-cmd", f"tcp://127.0.0.1:{cmd}", "--rate", "30"],
+                            env=cli_env(), cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    ctx = zmq.Context()
+    client = Client(ctx, f"tcp://127.0.0.1:{cmd}")
+    try:
+        assert client.call("ping").ok
+        yield {"pub": f"tcp://127.0.0.1:{pub}", "cmd": f"tcp://127.0.0.1:{cmd}", "client": client, "ctx": ctx,
+               "proc": proc}
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        ctx.destroy(0)
+    assert proc.returncode == 0, proc.stderr.read()[-2000:]
+
+
+BALL = {"name": "ball", "shape": "sphere", "params": {"radius": 0.03},
+        "pose": [[1, 0, 0, 0.4], [0, 1, 0, -0.18], [0, 0, 1, 1.0], [0, 0, 0, 1]]}
+
+
+def test_command_round_trips_with_errors(server):
+    c = server["client"]
+    assert c.call("add_actor", name="ann", position=[0, 0, 0], yaw=0).ok
+    assert c.call("add_object", **BALL).ok
+    d = c.call("describe")
+    assert d.ok and "ann" in d.result["actors"] and "ball" in d.result["objects"]
+    r = c.call("grasp", actor="ann", object="ball", duration=0.6, wait=True)
+    assert r.ok and r.result["held"], r
+    assert r.result["decision"]["strategy"] == "wrap"
+    assert c.call("release", actor="ann", object="ball", duration=0.4).ok
+    assert c.call("move_object", name="ball", pose=BALL["pose"]).ok
+    for cmd, args, code in [("grasp", {"actor": "bob", "object": "ball"}, "unknown_actor"),
+                            ("grasp", {"actor": "ann", "object": "nothing"}, "unknown_object"),
+                            ("frobnicate", {}, "unknown_command"),
+                            ("add_actor", {"name": "x", "height": -1}, "bad_request"),
+                            ("attach_glove", {"actor": "ann", "side": "right", "glove": "g1"}, "bad_request"),
+                            ("detach_glove", {"actor": "zed"}, "unknown_actor")]:
+        reply = c.call(cmd, **args)
+        assert not reply.ok and reply.error.code == code, (cmd, reply)
+    far = dict(BALL, name="far", pose=[[1, 0, 0, 3.0], [0, 1, 0, 0], [0, 0, 1, 1.0], [0, 0, 0, 1]])
+    assert c.call("add_object", **far).ok
+    r = c.call("grasp", actor="ann", object="far")
+    assert not r.ok and r.error.code == "unreachable"
+    assert c.call("remove_object", name="far").ok
+    assert c.call("remove_actor", name="ann").ok
+    assert c.call("reset").ok
+    stats = c.call("stats").result
+    assert stats["tick_rate_hz"] > 10 and stats["ticks"] > 0
+
+
+def test_late_joiner_gets_model_and_scene_within_a_second(server):
+    c = server["client"]
+    assert c.call("add_actor", name="ann").ok
+    time.sleep(0.3)
+    sub = server["ctx"].socket(zmq.SUB)
+    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    sub.connect(server["pub"])
+    seen = set()
+    deadline = time.monotonic() + 1.5
+    while time.monotonic() < deadline and not {"model/ann", "scene", "posture/ann"} <= seen:
+        if sub.poll(100):
+            frames = sub.recv_multipart()
+            msg = protocol.decode(frames)
+            seen.add(frames[0].decode())
+            if isinstance(msg, protocol.Model):
+                assert len(msg.dof_names) == 68
+    assert {"model/ann", "scene", "posture/ann"} <= seen
+    sub.close(0)
+
+
+def test_malformed_requests_get_bad_request_and_are_counted(server):
+    ctx = server["ctx"]
+    dealer = ctx.socket(zmq.DEALER)
+    dealer.setsockopt(zmq.LINGER, 0)
+    dealer.connect(server["cmd"])
+    bad = [b"\xc1garbage", msgpack.packb({"v": 1, "cmd": 5, "id": 1}), msgpack.packb({"v": 9, "cmd": "ping", "id": 2}),
+           msgpack.packb([1, 2, 3]), msgpack.packb({"v": 1, "id": 3, "cmd": "add_actor", "name": "n", "height": float("nan")})]
+    for payload in bad:
+        dealer.send_multipart([b"", payload])
+    codes = []
+    for _ in bad:
+        assert dealer.poll(5000)
+        _, payload = dealer.recv_multipart()
+        reply = protocol.decode_reply(payload)
+        assert not reply.ok
+        codes.append(reply.error.code)
+    assert set(codes) <= {"bad_request", "unsupported_version"} and "unsupported_version" in codes
+    stats = server["client"].call("stats").result
+    assert stats["drops_total"] >= 3
+    assert server["client"].call("ping").ok  # still alive
+    dealer.close(0)
+
+
+def test_scenario_command(server):
+    text = (ROOT / "examples").glob("*.toml")
+    files = sorted(text)
+    assert files, "examples/ ships scenario files"
+    reply = server["client"].call("run_scenario", scenario=files[0].read_text(), filename=files[0].name)
+    assert reply.ok and reply.result["scheduled"] >= 1
