@@ -1,74 +1,182 @@
-"""`prehension demo`: the README's main job.
+"""`prehension demo`: the README's main job, every role on loopback.
 
-Today it shows the human model and the hand-center IK at work: both hands of an actor
-reach a box held in front of the body (6-D targets on two opposite faces), the figures
-of the solve are printed, and a picture of rest and reached postures is written.
+Starts a glove daemon on the synthetic glove, a motion server running an example
+multi-actor scenario with a third actor's right hand on the glove, and the web viewer;
+prints the address to open and shows progress until Ctrl-C, which stops every process
+it started. With ``--headless --out DIR`` it records the stream instead of serving the
+page, renders a GIF and writes a summary, then exits.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 from prehension.cli import CliError, positive_float
 
+DEFAULT_SCENARIO = "examples/give_and_back.toml"
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="out/demo", metavar="DIR", help="where to write the picture (default out/demo)")
-    parser.add_argument("--height", type=positive_float, default=1.75, metavar="M", help="actor stature, metres")
-    parser.add_argument("--headless", action="store_true", help="accepted for compatibility; the demo is offscreen today")
+    parser.add_argument("--scenario", default=None, metavar="FILE",
+                        help=f"scenario to run (default {DEFAULT_SCENARIO})")
+    parser.add_argument("--headless", action="store_true", help="no web page: record, render a GIF, write a summary, exit")
+    parser.add_argument("--out", default="out/demo", metavar="DIR", help="where --headless writes (default out/demo)")
+    parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                        help="stop after S seconds (default: the scenario's length with --headless, else until Ctrl-C)")
+    parser.add_argument("--http", default="127.0.0.1:7380", metavar="HOST:PORT", help="web viewer address")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _scenario_path(args) -> Path:
+    path = Path(args.scenario) if args.scenario else Path(__file__).resolve().parents[2] / DEFAULT_SCENARIO
+    if not path.is_file():
+        raise CliError(f"scenario not found: {path}")
+    return path
+
+
+class _Procs:
+    """The processes the demo started; all of them stop together."""
+
+    def __init__(self):
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+
+    def start(self, name: str, *argv: str, log: Path | None = None) -> subprocess.Popen:
+        out = open(log, "w") if log else subprocess.DEVNULL
+        proc = subprocess.Popen([sys.executable, "-m", "prehension", *argv], stdout=out, stderr=subprocess.STDOUT,
+                                env=dict(os.environ), start_new_session=True)
+        self.procs.append((name, proc))
+        return proc
+
+    def check(self) -> None:
+        for name, proc in self.procs:
+            if proc.poll() is not None:
+                raise CliError(f"{name} exited with status {proc.returncode}")
+
+    def stop(self) -> None:
+        for _, proc in reversed(self.procs):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + 5
+        for _, proc in self.procs:
+            try:
+                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
+    import zmq
 
-    from server.ik import ArmIK, pose_from
-    from server.kinematics import forward_kinematics, sensor_spheres
-    from server.model import ModelError, build_model
+    import protocol
+
+    scenario = _scenario_path(args)
+    from server.scenario_file import load_scenario
 
     try:
-        model = build_model(args.height)
-    except ModelError as exc:
+        duration = args.duration or (load_scenario(scenario).duration if args.headless else None)
+    except Exception as exc:  # a broken scenario file is a user error
         raise CliError(str(exc)) from None
     out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    glove_port, pub_port, cmd_port = _free_port(), _free_port(), _free_port()
+    glove_ep, pub_ep, cmd_ep = (f"tcp://127.0.0.1:{p}" for p in (glove_port, pub_port, cmd_port))
+    procs = _Procs()
+    interrupted = False
+
+    def on_signal(*_):
+        nonlocal interrupted
+        interrupted = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    ctx = zmq.Context()
+    req = None
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"cannot create {out}: {exc.strerror}") from None
-
-    print(f"[1/3] actor: {model.height:.2f} m, hand {model.hand_length * 100:.1f} cm, "
-          f"{model.n_dofs} DOFs, {len(model.sensor_names)} sphere sensors")
-    # A 20 cm box 40 cm in front of the chest: each palm faces it from one side, fingers forward.
-    centre = np.array([0.40, 0.0, 0.60 * model.height])
-    half = 0.10
-    right = pose_from(centre + [0, -half, 0], np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], float))  # palm +Y
-    left = pose_from(centre + [0, half, 0], np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float))  # palm -Y
-    q = model.rest_posture()
-    print("[2/3] solving both hands (first run compiles the IK kernel, a few seconds)")
-    for side, target in (("right", right), ("left", left)):
-        ik = ArmIK(model, side)
-        ik.solve(target, q)  # warm-up: compile / load the kernel cache
-        t0 = time.perf_counter()
-        result = ik.solve(target, q)
-        dt = time.perf_counter() - t0
-        print(f"      {side:5s} hand: {result.reason}, error {result.position_error * 1000:.2f} mm / "
-              f"{result.orientation_error_deg:.2f} deg, {result.iterations} iterations, {dt * 1000:.2f} ms")
-        q = result.posture
-
-    from clients.drawing import draw_actor, equal_axes, new_figure
-
-    fig, ax = new_figure()
-    rest = forward_kinematics(model, model.rest_posture())
-    reach = forward_kinematics(model, q)
-    draw_actor(ax, model.joint_parent, rest.positions, color="0.7", label="rest")
-    draw_actor(ax, model.joint_parent, reach.positions, sensor_spheres(model, reach), label="reaching")
-    corners = centre + half * np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
-    ax.scatter(*corners.T, color="tab:orange", label="box corners")
-    equal_axes(ax, np.vstack([rest.positions, reach.positions]))
-    ax.view_init(elev=15, azim=-60)
-    ax.legend(loc="upper left")
-    picture = out / "reach.png"
-    fig.savefig(picture)
-    print(f"[3/3] wrote {picture}")
+        print("[1/4] glove daemon on the synthetic glove", flush=True)
+        procs.start("glove daemon", "glove", "--device", "sim:?rate=60", "--name", "right", "--bind", glove_ep,
+                    log=out / "glove.log")
+        print("[2/4] motion server with", scenario.name, flush=True)
+        procs.start("server", "server", "--bind-pub", pub_ep, "--bind-cmd", cmd_ep, "--glove", f"right={glove_ep}",
+                    "--scenario", str(scenario), log=out / "server.log")
+        req = _client(ctx, cmd_ep)
+        _call(req, "ping", timeout=60)
+        _call(req, "add_actor", name="glover", position=[0.0, -1.2, 0.0], yaw=0.0)
+        _call(req, "add_object", name="glove_ball", shape="sphere", params={"radius": 0.03},
+              pose=[[1, 0, 0, 0.45], [0, 1, 0, -1.2 - 0.10], [0, 0, 1, 1.04], [0, 0, 0, 1]])
+        _call(req, "attach_glove", actor="glover", side="right", glove="right")
+        if args.headless:
+            print("[3/4] recording the stream", flush=True)
+            procs.start("recorder", "record", "--server", pub_ep, "--out", str(out / "demo.rec"), log=out / "record.log")
+        else:
+            print("[3/4] web viewer", flush=True)
+            procs.start("web viewer", "view", "web", "--server", pub_ep, "--http", args.http, log=out / "web.log")
+            print(f"      open http://{args.http}/  (Ctrl-C stops everything)", flush=True)
+        print("[4/4] running" + (f" for {duration:.0f} s" if duration else ""), flush=True)
+        start = time.monotonic()
+        stats = {}
+        while not interrupted and (duration is None or time.monotonic() - start < duration):
+            time.sleep(1.0)
+            procs.check()
+            stats = _call(req, "stats")
+            print(f"      t={time.monotonic() - start:5.1f}s  tick {stats['tick_rate_hz']:5.1f} Hz  "
+                  f"glove frames {stats['frames_in']:6d}  postures out {stats['postures_out']:7d}  "
+                  f"drops {stats['drops_total']}", flush=True)
+        if args.headless:
+            _finish_headless(procs, out, stats, scenario)
+    except (zmq.ZMQError, TimeoutError) as exc:
+        raise CliError(f"the demo's server did not answer: {exc}") from None
+    finally:
+        if req is not None:
+            req.close(0)
+        ctx.destroy(0)
+        procs.stop()
     return 0
+
+
+def _finish_headless(procs: _Procs, out: Path, stats: dict, scenario: Path) -> None:
+    for name, proc in procs.procs:
+        if name == "recorder":
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=10)
+    print("      rendering the GIF", flush=True)
+    subprocess.run([sys.executable, "-m", "prehension", "render", str(out / "demo.rec"), "--out", str(out / "demo.gif")],
+                   check=False)
+    summary = {"scenario": str(scenario), "stats": stats,
+               "files": sorted(p.name for p in out.iterdir())}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    print(f"      wrote {out / 'demo.gif'} and {out / 'summary.json'}", flush=True)
+
+
+def _client(ctx, endpoint: str):
+    import zmq
+
+    sock = ctx.socket(zmq.REQ)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.connect(endpoint)
+    return sock
+
+
+def _call(sock, cmd: str, timeout: float = 30, **args) -> dict:
+    import protocol
+
+    sock.send(protocol.encode_request(protocol.Request(1, cmd, args)))
+    if not sock.poll(timeout * 1000):
+        raise TimeoutError(f"no reply to {cmd} within {timeout:g} s")
+    reply = protocol.decode_reply(sock.recv())
+    if not reply.ok:
+        raise CliError(f"{cmd}: {reply.error.code}: {reply.error.message}")
+    return dict(reply.result)
