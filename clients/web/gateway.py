@@ -1,0 +1,278 @@
+"""The web gateway's shell: a ZeroMQ SUB socket on the motion server feeding an HTTP +
+WebSocket server (websockets' asyncio server) on one port.
+
+- ``GET /`` (and ``/index.html``, ``/viewer.js``, ``/viewer.css``) serve the page from
+  the package, over plain HTTP: websockets' ``process_request`` answers them before
+  any WebSocket handshake. ``GET /ws`` upgrades to a WebSocket that streams JSON texts
+  (see :func:`clients.web.state.browser_json`), one per message.
+- Each browser has its own :class:`~clients.web.state.ClientSlots` and one sender
+  task: the ZeroMQ reader only overwrites slots, never waits for a browser, so one
+  slow tab neither slows the others nor builds a backlog. The socket send buffer of
+  each browser is kept small for the same reason (a large kernel buffer is a queue
+  too).
+- A browser that connects is first given the cached models, scene, postures and
+  recent events, then live updates; once a second it also gets a ``gateway`` text
+  with the gateway's counters.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import http
+import importlib.resources
+import ipaddress
+import json
+import logging
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import protocol
+from clients.web.state import ClientSlots, LatestState, WebError, browser_json
+
+log = logging.getLogger(__name__)
+
+#: Topic prefixes the gateway subscribes to on the server's PUB socket.
+TOPICS = (b"model/", b"posture/", b"scene", b"event")
+#: Static files: URL path -> (package file, content type).
+STATIC = {
+    "/": ("index.html", "text/html; charset=utf-8"),
+    "/index.html": ("index.html", "text/html; charset=utf-8"),
+    "/viewer.js": ("viewer.js", "text/javascript; charset=utf-8"),
+    "/viewer.css": ("viewer.css", "text/css; charset=utf-8"),
+}
+WS_PATH = "/ws"
+#: Kernel send buffer per browser socket, bytes (Linux doubles it). About ten
+#: postures: enough to keep a fast link busy, small enough that a stalled browser
+#: resumes on fresh state rather than on seconds-old frames held by the kernel.
+SEND_BUFFER = 16 * 1024
+
+
+@dataclass
+class GatewayStats:
+    """Counters since start: messages received from the server, dropped (by reason),
+    browsers connected now and ever, texts sent, texts skipped for slow browsers."""
+
+    received: int = 0
+    dropped: dict[str, int] = field(default_factory=dict)
+    clients: int = 0
+    clients_total: int = 0
+    sent: int = 0
+    skipped: int = 0
+
+    def as_json(self) -> dict[str, Any]:
+        return {"received": self.received, "dropped": dict(self.dropped), "clients": self.clients,
+                "clients_total": self.clients_total, "sent": self.sent, "skipped": self.skipped}
+
+
+def parse_http_address(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` (``[v6]:PORT`` for IPv6) -> (host, port). Raises WebError."""
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not host:
+        raise WebError(f"--http wants HOST:PORT, got {text!r}")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise WebError(f"--http port is not a number: {port_text!r}") from None
+    if not 0 <= port <= 65535:
+        raise WebError(f"--http port out of range: {port}")
+    return host, port
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and loopback IP literals; any other name or address
+    (including the wildcard ``0.0.0.0``) may be reachable from other hosts."""
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _load_static() -> dict[str, tuple[bytes, str]]:
+    root = importlib.resources.files("clients.web")
+    return {path: (root.joinpath(name).read_bytes(), ctype) for path, (name, ctype) in STATIC.items()}
+
+
+class Gateway:
+    """Subscribe to ``server`` (a ZeroMQ endpoint) and serve browsers on host:port.
+
+    ``run(stop)`` returns when ``stop`` is set, having closed every socket.
+    ``bound_port`` is the HTTP port actually bound (useful with port 0).
+    """
+
+    def __init__(self, server: str, host: str, port: int, max_size: int = protocol.DEFAULT_MAX_SIZE,
+                 allow_remote_origins: bool = False) -> None:
+        self.server = server
+        self.host = host
+        self.port = port
+        self.max_size = max_size
+        self.allow_remote_origins = allow_remote_origins
+        self.state = LatestState()
+        self.stats = GatewayStats()
+        self.bound_port: int | None = None
+        self._clients: set[ClientSlots] = set()
+        self._static = _load_static()
+        self._log_budget = 20  # warnings about bad messages before going quiet
+
+    # -- ZeroMQ side -------------------------------------------------------------
+
+    def _drop(self, reason: str, detail: str) -> None:
+        self.stats.dropped[reason] = self.stats.dropped.get(reason, 0) + 1
+        if self._log_budget > 0:
+            self._log_budget -= 1
+            log.warning("dropped a server message (%s): %s%s", reason, detail,
+                        "" if self._log_budget else " (further drops are only counted)")
+
+    def handle_frames(self, frames: list[bytes]) -> None:
+        """Decode one server message and offer it to the cache and every browser.
+        Bad messages are counted and logged, never raised."""
+        self.stats.received += 1
+        try:
+            msg = protocol.decode(frames, max_size=self.max_size)
+            key, text = browser_json(msg, time.time_ns())
+        except protocol.ProtocolError as exc:
+            self._drop(exc.reason or "invalid", str(exc))
+            return
+        except WebError as exc:
+            self._drop("not_forwarded", str(exc))
+            return
+        self.publish(key, text)
+
+    def publish(self, key: str, text: str) -> None:
+        if key != "gateway":
+            self.state.update(key, text)
+        for slots in self._clients:
+            slots.offer(key, text)
+
+    async def _read_server(self, sub: Any) -> None:
+        while True:
+            frames = await sub.recv_multipart(copy=True)
+            self.handle_frames(frames)
+
+    async def _report(self) -> None:
+        while True:
+            await asyncio.sleep(1.0)
+            self.stats.skipped = sum(s.replaced for s in self._clients)
+            text = json.dumps({"type": "gateway", "t_gw_ns": time.time_ns(), **self.stats.as_json()})
+            self.publish("gateway", text)
+
+    # -- HTTP / WebSocket side ---------------------------------------------------
+
+    def _process_request(self, connection: Any, request: Any) -> Any:
+        from websockets.datastructures import Headers
+        from websockets.http11 import Response
+
+        path = request.path.split("?", 1)[0]
+        if path == WS_PATH:
+            origin = request.headers.get("Origin")
+            host = request.headers.get("Host")
+            # A page from another site must not read the stream through the user's
+            # browser (cross-site WebSocket hijacking): the Origin must be this server.
+            if origin is not None and not self.allow_remote_origins and origin.split("://", 1)[-1] != host:
+                return connection.respond(http.HTTPStatus.FORBIDDEN, "origin not allowed\n")
+            return None
+        if path not in self._static:
+            return connection.respond(http.HTTPStatus.NOT_FOUND, "not found\n")
+        body, ctype = self._static[path]
+        headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body))),
+                           ("Cache-Control", "no-cache"), ("X-Content-Type-Options", "nosniff")])
+        return Response(200, "OK", headers, body)
+
+    async def _serve_browser(self, ws: Any) -> None:
+        sock = ws.transport.get_extra_info("socket")
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
+        wake = asyncio.Event()
+        slots = ClientSlots(wake.set)
+        slots.offer("hello", json.dumps({"type": "hello", "v": protocol.VERSION, "t_gw_ns": time.time_ns(),
+                                         "server": self.server}))
+        self.state.fill(slots)
+        self._clients.add(slots)
+        self.stats.clients = len(self._clients)
+        self.stats.clients_total += 1
+        peer = ws.remote_address
+        log.info("browser connected: %s (%d now)", peer, len(self._clients))
+        sender = asyncio.create_task(self._send_loop(ws, slots, wake))
+        try:
+            async for _ in ws:  # browsers send nothing we need; this notices the close
+                pass
+        except Exception as exc:  # a broken connection ends this browser only
+            log.debug("browser %s: %s", peer, exc)
+        finally:
+            sender.cancel()
+            self._clients.discard(slots)
+            self.stats.clients = len(self._clients)
+            log.info("browser disconnected: %s (%d now)", peer, len(self._clients))
+
+    async def _send_loop(self, ws: Any, slots: ClientSlots, wake: asyncio.Event) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            while True:
+                await wake.wait()
+                wake.clear()
+                for text in slots.take():
+                    # send() waits while the write buffer is above its limit: this is
+                    # where a slow browser waits, while its slots keep only the newest.
+                    await ws.send(text)
+                    self.stats.sent += 1
+        except ConnectionClosed:
+            pass
+
+    # -- lifetime ----------------------------------------------------------------
+
+    async def run(self, stop: asyncio.Event, ready: Any = None) -> None:
+        """Serve until ``stop`` is set. ``ready(port)`` is called once listening.
+        Raises WebError if the HTTP address cannot be bound or the endpoint is bad."""
+        import zmq
+        import zmq.asyncio
+        from websockets.asyncio.server import serve
+
+        ctx = zmq.asyncio.Context()
+        sub = ctx.socket(zmq.SUB)
+        sub.setsockopt(zmq.LINGER, 0)
+        sub.setsockopt(zmq.RCVHWM, 1000)
+        for topic in TOPICS:
+            sub.setsockopt(zmq.SUBSCRIBE, topic)
+        try:
+            sub.connect(self.server)
+        except zmq.ZMQError as exc:
+            sub.close()
+            ctx.term()
+            raise WebError(f"cannot connect to {self.server!r}: {exc}") from None
+        tasks: list[asyncio.Task] = []
+        try:
+            try:
+                server = await serve(self._serve_browser, self.host, self.port,
+                                     process_request=self._process_request, compression=None,
+                                     max_size=64 * 1024, write_limit=SEND_BUFFER)
+            except OSError as exc:
+                raise WebError(f"cannot listen on {self.host}:{self.port}: {exc.strerror or exc}") from None
+            async with server:
+                self.bound_port = server.sockets[0].getsockname()[1]
+                log.info("serving http://%s:%d/ ; subscribed to %s", self.host, self.bound_port, self.server)
+                if ready is not None:
+                    ready(self.bound_port)
+                tasks = [asyncio.create_task(self._read_server(sub)), asyncio.create_task(self._report())]
+                stopper = asyncio.create_task(stop.wait())
+                done, _ = await asyncio.wait([stopper, *tasks], return_when=asyncio.FIRST_COMPLETED)
+                for task in done:
+                    if task is not stopper and task.exception() is not None:
+                        raise task.exception()
+                stopper.cancel()
+                server.close()  # closes browser connections with 1001 "going away"
+                try:
+                    await asyncio.wait_for(server.wait_closed(), timeout=3)
+                except TimeoutError:
+                    log.warning("some browser connections did not close within 3 s")
+        finally:
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            sub.close()
+            ctx.term()
