@@ -146,7 +146,7 @@ def publish(endpoint: str, seconds: float, rate_hz: float = 30.0, stop: object |
     stream = SyntheticStream()
     ctx = zmq.Context()
     pub = ctx.socket(zmq.PUB)
-    pub.setsockopt(zmq.LINGER, 0)
+    pub.setsockopt(zmq.LINGER, 500)  # let the last messages out before closing
     pub.bind(endpoint)
     rounds = 0
     try:

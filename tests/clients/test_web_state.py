@@ -1,0 +1,187 @@
+"""The web gateway's pure core: browser JSON, latest-per-topic slots, the cache, and
+the --http address rules. No sockets."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import protocol
+from clients.web import state as web_state
+from clients.web.gateway import is_loopback, parse_http_address
+from clients.web.state import ClientSlots, LatestState, WebError, browser_json
+from clients.web.synthetic import SyntheticStream, yaw_pose
+
+
+@pytest.fixture(scope="module")
+def stream() -> SyntheticStream:
+    return SyntheticStream()
+
+
+def roundtrip(msg: protocol.Message) -> protocol.Message:
+    return protocol.decode(protocol.encode(msg))
+
+
+def test_posture_json_carries_the_arrays_flat_and_rounded(stream):
+    posture = stream.postures(0.3, 1_700_000_000_000_000_000, source_capture_ns=1_699_999_999_990_000_000)[0]
+    key, text = browser_json(roundtrip(posture), 42)
+    data = json.loads(text)
+    assert key == "posture/ann"
+    assert data["type"] == "posture" and data["actor"] == "ann" and data["t_gw_ns"] == 42
+    assert data["t_ns"] == 1_700_000_000_000_000_000
+    joints = np.array(data["joints"]).reshape(-1, 3)
+    np.testing.assert_allclose(joints, posture.joints, atol=6e-5)
+    sensors = np.array(data["sensors"]).reshape(-1, 4)
+    np.testing.assert_allclose(sensors, posture.sensors, atol=6e-5)
+    assert data["active"] == posture.active.astype(int).tolist()
+    assert data["hands"]["right"] == {"phase": "holding", "object": "cup", "strategy": "wrap"}
+    assert data["source"] == {"glove": "right", "seq": posture.seq, "t_capture_ns": 1_699_999_999_990_000_000}
+
+
+def test_model_json_has_the_joint_tree_and_base(stream):
+    model = stream.models()[1]
+    key, text = browser_json(roundtrip(model), 1)
+    data = json.loads(text)
+    assert key == "model/bob"
+    assert data["joint_parents"] == list(model.joint_parents)
+    assert data["joint_names"] == list(model.joint_names)
+    assert len(data["sensor_names"]) == len(model.sensor_names)
+    np.testing.assert_allclose(np.array(data["base"]).reshape(4, 4), model.base, atol=1e-6)
+
+
+def test_scene_json_shapes_meshes_and_composites(stream):
+    stream.postures(0.0, 1)
+    key, text = browser_json(roundtrip(stream.scene(5)), 6)
+    data = json.loads(text)
+    assert key == "scene" and data["actors"] == ["ann", "bob"]
+    objects = {o["name"]: o for o in data["objects"]}
+    assert objects["cup"]["held_by"] == "ann" and objects["ball"]["held_by"] is None
+    assert objects["table"]["params"] == {"extents": pytest.approx([0.8, 1.6, 0.05])}
+    assert objects["table"]["pose"][3] == pytest.approx(0.75) and objects["table"]["pose"][11] == pytest.approx(0.72)
+    wedge = objects["wedge"]
+    assert len(wedge["mesh"]["edges"]) == 2 * 6  # a tetrahedron has 6 edges
+    assert wedge["mesh"]["bounds"] == [[0, 0, 0], [0.12, 0.12, 0.12]]
+    assert "vertices" not in wedge["params"]  # the geometry travels once
+    parts = objects["hammer"]["parts"]
+    assert [p["shape"] for p in parts] == ["box", "sphere"]
+    assert parts[1]["pose"][3] == pytest.approx(0.12)
+
+
+def mesh_scene(params) -> protocol.Scene:
+    return protocol.Scene(1, (), (protocol.SceneObject("m", "mesh", params, np.eye(4)),))
+
+
+def test_mesh_from_f4_bin_vertices_and_path_only():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]], "<f4")
+    data = json.loads(browser_json(roundtrip(mesh_scene({"vertices": v.tobytes(), "faces": [[0, 1, 2]]})), 0)[1])
+    mesh = data["objects"][0]["mesh"]
+    assert mesh["bounds"] == [[0, 0, 0], [1, 2, 3]]
+    assert sorted(zip(mesh["edges"][::2], mesh["edges"][1::2])) == [(0, 1), (0, 2), (1, 2)]
+    data = json.loads(browser_json(roundtrip(mesh_scene({"path": "cup.stl"})), 0)[1])
+    assert data["objects"][0]["mesh"] == {} and data["objects"][0]["params"] == {"path": "cup.stl"}
+
+
+def test_large_mesh_travels_as_its_box(monkeypatch):
+    monkeypatch.setattr(web_state, "MAX_MESH_FACES", 1)
+    params = {"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], "faces": [[0, 1, 2], [0, 1, 3]]}
+    mesh = json.loads(browser_json(roundtrip(mesh_scene(params)), 0)[1])["objects"][0]["mesh"]
+    assert mesh == {"bounds": [[0, 0, 0], [1, 1, 1]]}
+
+
+def test_bad_mesh_indices_give_only_the_box():
+    params = {"vertices": [[0, 0, 0], [1, 1, 1], [2, 0, 0]], "faces": [[0, 1, 7]]}
+    mesh = json.loads(browser_json(roundtrip(mesh_scene(params)), 0)[1])["objects"][0]["mesh"]
+    assert mesh == {"bounds": [[0, 0, 0], [2, 1, 1]]}
+
+
+def test_event_json_keeps_details_and_drops_bytes():
+    event = protocol.Event("grasped", 9, {"actor": "ann", "object": "cup", "blob": b"\x00", "n": (1, 2)})
+    key, text = browser_json(roundtrip(event), 10)
+    assert key == "event"
+    assert json.loads(text)["details"] == {"actor": "ann", "object": "cup", "blob": None, "n": [1, 2]}
+
+
+def test_hand_frames_are_not_forwarded():
+    hand = protocol.Hand("right", "s", 1, 2, 3, False, np.zeros(16))
+    with pytest.raises(WebError):
+        browser_json(hand, 0)
+
+
+def test_slots_keep_only_the_newest_text_per_key_in_delivery_order():
+    wakes = []
+    slots = ClientSlots(lambda: wakes.append(1))
+    slots.offer("posture/ann", "p1")
+    slots.offer("event", "e1")
+    slots.offer("posture/ann", "p2")
+    slots.offer("scene", "s1")
+    slots.offer("model/ann", "m1")
+    slots.offer("posture/ann", "p3")
+    assert len(wakes) == 1  # woken once, when it stopped being empty
+    assert slots.replaced == 2
+    assert slots.take() == ["m1", "s1", "p3", "e1"]
+    assert slots.take() == [] and len(slots) == 0
+    slots.offer("posture/bob", "q")
+    assert len(wakes) == 2
+
+
+def test_slots_keep_a_bounded_ring_of_events():
+    slots = ClientSlots()
+    for i in range(web_state.EVENTS_KEPT + 5):
+        slots.offer("event", f"e{i}")
+    out = slots.take()
+    assert len(out) == web_state.EVENTS_KEPT and out[-1] == f"e{web_state.EVENTS_KEPT + 4}"
+    assert slots.events_dropped == 5
+
+
+def test_latest_state_fills_a_late_joiner_models_first():
+    cache = LatestState()
+    cache.update("posture/ann", "p1")
+    cache.update("scene", "s1")
+    cache.update("posture/ann", "p2")
+    cache.update("model/ann", "m1")
+    cache.update("event", "e1")
+    slots = ClientSlots()
+    cache.fill(slots)
+    assert slots.take() == ["m1", "s1", "p2", "e1"]
+
+
+def test_latest_state_forgets_the_stalest_actors_past_its_cap(monkeypatch):
+    monkeypatch.setattr(web_state, "MAX_ACTORS", 2)
+    cache = LatestState()
+    for name in ("a", "b", "c"):
+        cache.update(f"model/{name}", name)
+        cache.update(f"posture/{name}", name)
+    keys = [k for k, _ in cache.snapshot()]
+    assert "model/a" not in keys and "posture/a" not in keys
+    assert {"model/b", "model/c", "posture/b", "posture/c"} <= set(keys)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("127.0.0.1:7380", ("127.0.0.1", 7380)),
+    ("localhost:80", ("localhost", 80)),
+    ("[::1]:7380", ("::1", 7380)),
+    ("0.0.0.0:0", ("0.0.0.0", 0)),
+])
+def test_parse_http_address(text, expected):
+    assert parse_http_address(text) == expected
+
+
+@pytest.mark.parametrize("text", ["7380", ":7380", "127.0.0.1:x", "127.0.0.1:70000"])
+def test_parse_http_address_rejects(text):
+    with pytest.raises(WebError):
+        parse_http_address(text)
+
+
+@pytest.mark.parametrize("host, loopback", [
+    ("127.0.0.1", True), ("127.5.0.1", True), ("::1", True), ("localhost", True),
+    ("0.0.0.0", False), ("::", False), ("192.168.1.10", False), ("example.org", False),
+])
+def test_is_loopback(host, loopback):
+    assert is_loopback(host) is loopback
+
+
+def test_yaw_pose_turns_about_z():
+    pose = yaw_pose((1, 2, 0), 90)
+    np.testing.assert_allclose(pose @ [1, 0, 0, 1], [1, 3, 0, 1], atol=1e-12)
