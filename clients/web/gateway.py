@@ -226,6 +226,24 @@ class Gateway:
 
     # -- lifetime ----------------------------------------------------------------
 
+    @staticmethod
+    async def _close_server(server: Any) -> None:
+        """Close browsers with 1001 "going away"; a peer that does not finish closing
+        within 3 s (a stuck browser, an HTTP client keeping its socket) is aborted, so
+        shutdown never waits on a client."""
+        server.close()
+        try:
+            await asyncio.wait_for(server.wait_closed(), timeout=3)
+        except TimeoutError:
+            stuck = list(server.all_connections) if hasattr(server, "all_connections") else []
+            log.warning("aborting %d connection(s) that did not close within 3 s", len(stuck))
+            for connection in stuck:
+                connection.transport.abort()
+            try:
+                await asyncio.wait_for(server.wait_closed(), timeout=2)
+            except TimeoutError:
+                log.warning("gave up waiting for connections to close")
+
     async def run(self, stop: asyncio.Event, ready: Any = None) -> None:
         """Serve until ``stop`` is set. ``ready(port)`` is called once listening.
         Raises WebError if the HTTP address cannot be bound or the endpoint is bad."""
@@ -250,10 +268,10 @@ class Gateway:
             try:
                 server = await serve(self._serve_browser, self.host, self.port,
                                      process_request=self._process_request, compression=None,
-                                     max_size=64 * 1024, write_limit=SEND_BUFFER)
+                                     max_size=64 * 1024, write_limit=SEND_BUFFER, close_timeout=2)
             except OSError as exc:
                 raise WebError(f"cannot listen on {self.host}:{self.port}: {exc.strerror or exc}") from None
-            async with server:
+            try:
                 self.bound_port = server.sockets[0].getsockname()[1]
                 log.info("serving http://%s:%d/ ; subscribed to %s", self.host, self.bound_port, self.server)
                 if ready is not None:
@@ -261,15 +279,12 @@ class Gateway:
                 tasks = [asyncio.create_task(self._read_server(sub)), asyncio.create_task(self._report())]
                 stopper = asyncio.create_task(stop.wait())
                 done, _ = await asyncio.wait([stopper, *tasks], return_when=asyncio.FIRST_COMPLETED)
+                stopper.cancel()
                 for task in done:
                     if task is not stopper and task.exception() is not None:
                         raise task.exception()
-                stopper.cancel()
-                server.close()  # closes browser connections with 1001 "going away"
-                try:
-                    await asyncio.wait_for(server.wait_closed(), timeout=3)
-                except TimeoutError:
-                    log.warning("some browser connections did not close within 3 s")
+            finally:
+                await self._close_server(server)
         finally:
             for task in tasks:
                 task.cancel()

@@ -195,6 +195,8 @@ def browser_json(msg: protocol.Message, t_gateway_ns: int) -> tuple[str, str]:
 def _rank(key: str) -> int:
     """Delivery order inside one batch: models before the scene before postures, so a
     page always knows an actor's joint tree before it sees the actor move."""
+    if key == "hello":
+        return -1
     if key.startswith("model/"):
         return 0
     if key == "scene":

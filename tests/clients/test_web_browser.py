@@ -15,7 +15,6 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -25,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT, cli_env
+from tests.clients.test_web_gateway import free_port, start_gateway, stop_process
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 pytestmark = [
@@ -136,45 +135,8 @@ class Browser:
             shutil.rmtree(self.profile, ignore_errors=True)
 
 
-def start_gateway(server_port: int, http_port: int) -> subprocess.Popen:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "prehension", "view", "web", "--server", f"tcp://127.0.0.1:{server_port}",
-         "--http", f"127.0.0.1:{http_port}", "--log-level", "warning"],
-        env=cli_env(), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 15
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise AssertionError(f"gateway exited {proc.returncode}: {proc.stderr.read()}")
-        try:
-            urllib.request.urlopen(f"http://127.0.0.1:{http_port}/", timeout=1).read()
-            return proc
-        except OSError:
-            time.sleep(0.1)
-    stop_process(proc)
-    raise AssertionError("gateway did not serve its page within 15 s")
-
-
-def stop_process(proc: subprocess.Popen) -> int:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
-    return proc.returncode
-
-
 def colour_mask(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> np.ndarray:
     return (np.abs(img.astype(int) - np.array(rgb)) <= tol).all(axis=-1)
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
