@@ -13,6 +13,7 @@ dropped and counted).
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 from collections import deque
@@ -28,13 +29,22 @@ EVENTS_KEPT = 16
 MAX_ACTORS = 256
 #: A mesh with at most this many faces travels as its edges; a larger one as its box.
 MAX_MESH_FACES = 2000
-#: Decimal places of metres sent to the browser: 0.1 mm is below anything visible
-#: and keeps a posture of ~80 joints and ~75 sensors near 3 kB of JSON.
+#: Decimal places of metres in the few coordinates sent as JSON numbers (object
+#: bounds, mesh vertices): 0.1 mm is below anything visible.
 DECIMALS = 4
 
 
 class WebError(Exception):
     """Root of the web viewer's errors (bad address, unusable message, ...)."""
+
+
+def _f4_base64(a: np.ndarray) -> str:
+    """Base64 of little-endian float32, row-major: the posture arrays' browser form.
+
+    Why not JSON numbers: Python's float formatting made a posture (~545 numbers)
+    cost ~230 us to encode; base64 of the f4 bytes costs ~6 us and is smaller.
+    """
+    return base64.b64encode(np.ascontiguousarray(a, dtype="<f4").tobytes()).decode("ascii")
 
 
 def _floats(a: np.ndarray) -> list[float]:
@@ -154,15 +164,16 @@ def browser_json(msg: protocol.Message, t_gateway_ns: int) -> tuple[str, str]:
 
     The key is the message's topic (``model/ann``, ``posture/ann``, ``scene``,
     ``event``). Every text is a JSON object with ``type`` and the gateway's receive
-    time ``t_gw_ns`` (``time.time_ns()``). Arrays are flat lists, row-major:
-    ``joints`` 3k numbers and ``sensors`` 4m numbers (x, y, z, radius; metres, world),
-    ``active`` m 0/1, poses 16 numbers. Raises WebError for a message type the
+    time ``t_gw_ns`` (``time.time_ns()``). A posture's ``joints`` (k x 3) and
+    ``sensors`` (m x 4: x, y, z, radius; metres, world) are base64 strings of
+    little-endian float32, row-major; ``active`` is a list of m 0/1; poses are 16
+    numbers, row-major. Raises WebError for a message type the
     gateway does not forward (a ``hand`` frame on the server's socket).
     """
     if isinstance(msg, protocol.Posture):
         data: dict[str, Any] = {
             "type": "posture", "actor": msg.actor, "seq": msg.seq, "t_ns": msg.t_ns,
-            "joints": _floats(msg.joints), "sensors": _floats(msg.sensors),
+            "joints": _f4_base64(msg.joints), "sensors": _f4_base64(msg.sensors),
             "active": msg.active.astype(np.uint8).tolist(),
             "hands": {side: {"phase": h.phase, "object": h.object, "strategy": h.strategy}
                       for side, h in msg.hands.items()},

@@ -41,6 +41,16 @@
 
   // ---- messages -------------------------------------------------------------
 
+  // Base64 of little-endian float32 (the gateway's form of posture arrays).
+  function f4(b64) {
+    const bin = atob(b64);
+    const dv = new DataView(new ArrayBuffer(bin.length));
+    for (let i = 0; i < bin.length; i++) dv.setUint8(i, bin.charCodeAt(i));
+    const out = new Float32Array(bin.length >> 2);
+    for (let i = 0; i < out.length; i++) out[i] = dv.getFloat32(4 * i, true);
+    return out;
+  }
+
   function onMessage(msg) {
     stats.messages++;
     switch (msg.type) {
@@ -48,6 +58,8 @@
         state.models[msg.actor] = msg;
         break;
       case "posture": {
+        msg.joints = f4(msg.joints);
+        msg.sensors = f4(msg.sensors);
         state.postures[msg.actor] = msg;
         stats.postures++;
         stats.seq[msg.actor] = msg.seq;
@@ -377,8 +389,12 @@
 
   const fmt = (v) => (v === null ? "–" : v.toFixed(1) + " ms");
 
-  function renderHud() {
+  let hudAt = 0;
+  function renderHud(now) {
     el("posture-count").textContent = String(stats.postures);
+    document.title = "prehension viewer · " + stats.postures + " postures";
+    if (now - hudAt < 200) return;  // the rest changes slowly: 5 refreshes a second
+    hudAt = now;
     el("posture-rate").textContent = stats.postureRate.toFixed(0);
     el("draw-rate").textContent = stats.drawRate.toFixed(0);
     el("latency").textContent = fmt(stats.latencyMs) + (stats.gatewayLatencyMs === null ? "" : " (at gateway " + fmt(stats.gatewayLatencyMs) + ")");
@@ -406,7 +422,6 @@
       row.append(hands);
       box.append(row);
     }
-    document.title = "prehension viewer · " + stats.postures + " postures";
   }
 
   function renderEvents() {
@@ -464,7 +479,7 @@
       stats.drawRate = (stats.draws - windowDraws) * 1000 / (now - windowStart);
       windowStart = now; windowPostures = stats.postures; windowDraws = stats.draws;
     }
-    renderHud();
+    renderHud(now);
     requestAnimationFrame(frame);
   }
 

@@ -3,7 +3,10 @@ the --http address rules. No sockets."""
 
 from __future__ import annotations
 
+import base64
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -13,6 +16,7 @@ from clients.web import state as web_state
 from clients.web.gateway import is_loopback, parse_http_address
 from clients.web.state import ClientSlots, LatestState, WebError, browser_json
 from clients.web.synthetic import SyntheticStream, yaw_pose
+from tests.conftest import ROOT, cli_env
 
 
 @pytest.fixture(scope="module")
@@ -31,10 +35,10 @@ def test_posture_json_carries_the_arrays_flat_and_rounded(stream):
     assert key == "posture/ann"
     assert data["type"] == "posture" and data["actor"] == "ann" and data["t_gw_ns"] == 42
     assert data["t_ns"] == 1_700_000_000_000_000_000
-    joints = np.array(data["joints"]).reshape(-1, 3)
-    np.testing.assert_allclose(joints, posture.joints, atol=6e-5)
-    sensors = np.array(data["sensors"]).reshape(-1, 4)
-    np.testing.assert_allclose(sensors, posture.sensors, atol=6e-5)
+    joints = np.frombuffer(base64.b64decode(data["joints"]), "<f4").reshape(-1, 3)
+    np.testing.assert_array_equal(joints, posture.joints)  # float32 travels exactly
+    sensors = np.frombuffer(base64.b64decode(data["sensors"]), "<f4").reshape(-1, 4)
+    np.testing.assert_array_equal(sensors, posture.sensors)
     assert data["active"] == posture.active.astype(int).tolist()
     assert data["hands"]["right"] == {"phase": "holding", "object": "cup", "strategy": "wrap"}
     assert data["source"] == {"glove": "right", "seq": posture.seq, "t_capture_ns": 1_699_999_999_990_000_000}
@@ -185,3 +189,12 @@ def test_is_loopback(host, loopback):
 def test_yaw_pose_turns_about_z():
     pose = yaw_pose((1, 2, 0), 90)
     np.testing.assert_allclose(pose @ [1, 0, 0, 1], [1, 3, 0, 1], atol=1e-12)
+
+
+def test_importing_the_entry_module_stays_light():
+    code = ("import sys, argparse, clients.web as w; w.add_arguments(argparse.ArgumentParser()); "
+            "print(sorted(m for m in ('numpy', 'zmq', 'websockets', 'protocol') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(),
+                         cwd=ROOT, timeout=30)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
