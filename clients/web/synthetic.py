@@ -88,11 +88,14 @@ class SyntheticStream:
             values[side + "thumb_fl3"] = -60 * close
         return m.clamp(m.apply_couplings(m.posture_from(values))), close
 
-    def postures(self, t_s: float, t_ns: int, source_capture_ns: int | None = None) -> list[protocol.Posture]:
+    def postures(self, t_s: float, t_ns: int | None = None,
+                 source_capture_ns: int | None = None) -> list[protocol.Posture]:
+        """One posture per actor at ``t_s``. ``t_ns`` defaults to ``time.time_ns()``
+        taken after the kinematics, as a server stamps a posture it has just computed."""
         from server.kinematics import forward_kinematics, sensor_spheres
 
         m = self.model
-        out = []
+        computed = []
         for i, actor in enumerate(self.actors):
             q, close = self.dofs_at(actor, t_s)
             frames = forward_kinematics(m, q, self.bases[actor.name])
@@ -104,10 +107,14 @@ class SyntheticStream:
             if i == 0:
                 hands["right"] = protocol.HandState("holding", "cup", "wrap")
                 self._cup_pose = frames.pose(m.hand_center_joint("right"))
+            computed.append((actor, q, frames.positions, spheres, active, hands))
+        stamp = time.time_ns() if t_ns is None else t_ns
+        out = []
+        for i, (actor, q, joints, spheres, active, hands) in enumerate(computed):
             source = None
             if source_capture_ns is not None and i == 0:
                 source = protocol.SourceFrame("right", self._seq[actor.name], source_capture_ns)
-            out.append(protocol.Posture(actor.name, self._seq[actor.name], t_ns, q, frames.positions,
+            out.append(protocol.Posture(actor.name, self._seq[actor.name], stamp, q, joints,
                                         spheres, active, hands, source))
             self._seq[actor.name] += 1
         return out
@@ -156,8 +163,9 @@ def publish(endpoint: str, seconds: float, rate_hz: float = 30.0, stop: object |
             now = time.monotonic()
             if now - t0 >= seconds or (count is not None and rounds >= count) or (stop is not None and stop.is_set()):
                 break
-            t_ns = time.time_ns()
-            postures = stream.postures(now - t0, t_ns, source_capture_ns=t_ns - 2_000_000)
+            # The "glove frame" behind the first actor is dated 2 ms before its posture.
+            postures = stream.postures(now - t0, source_capture_ns=time.time_ns() - 2_000_000)
+            t_ns = postures[0].t_ns
             if now >= next_meta:
                 for msg in stream.models():
                     pub.send_multipart(protocol.encode(msg))

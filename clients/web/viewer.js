@@ -165,7 +165,7 @@
     if (!Number.isFinite(lo[0])) return;
     camera.target = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2];
     const radius = 0.5 * Math.hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) + 0.15;
-    camera.dist = Math.max(0.5, 1.15 * radius / Math.sin(FOV / 2));
+    camera.dist = Math.max(0.5, 1.0 * radius / Math.sin(FOV / 2));
     camera.fitted = true;
     dirty = true;
   }

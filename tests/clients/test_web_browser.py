@@ -233,3 +233,24 @@ def test_two_tabs_watch_at_once(live_viewer):
         assert clients == 2
     finally:
         second.close()
+
+
+def test_orbit_camera_follows_drag_and_wheel(live_viewer):
+    browser, http_port, _ = live_viewer
+    browser.call("Page.navigate", url=f"http://127.0.0.1:{http_port}/?yaw=0&pitch=10&target=0.4,0,1.1&dist=3.6")
+    browser.wait_for("window.prehensionViewer && window.prehensionViewer.stats.postures >= 5")
+    before = browser.evaluate("JSON.stringify(window.prehensionViewer.camera)")
+    before = json.loads(before)
+    mouse = dict(button="left", clickCount=1)
+    browser.call("Input.dispatchMouseEvent", type="mousePressed", x=600, y=300, buttons=1, **mouse)
+    browser.call("Input.dispatchMouseEvent", type="mouseMoved", x=650, y=320, buttons=1, button="left")
+    browser.call("Input.dispatchMouseEvent", type="mouseMoved", x=700, y=340, buttons=1, button="left")
+    browser.call("Input.dispatchMouseEvent", type="mouseReleased", x=700, y=340, buttons=0, **mouse)
+    browser.call("Input.dispatchMouseEvent", type="mouseWheel", x=600, y=300, deltaX=0, deltaY=200)
+    after = json.loads(browser.evaluate("JSON.stringify(window.prehensionViewer.camera)"))
+    # 100 px right turns the eye by -1 rad about Z, 40 px down raises it by 0.4 rad;
+    # a 200-step wheel moves it out by e^0.2.
+    assert after["yaw"] == pytest.approx(before["yaw"] - 1.0, abs=1e-6)
+    assert after["pitch"] == pytest.approx(before["pitch"] + 0.4, abs=1e-6)
+    assert after["dist"] == pytest.approx(before["dist"] * np.exp(0.2), rel=1e-6)
+    assert after["target"] == before["target"]
