@@ -135,6 +135,21 @@ class Browser:
             shutil.rmtree(self.profile, ignore_errors=True)
 
 
+def project(points: np.ndarray, yaw_deg: float, pitch_deg: float, target, dist: float) -> np.ndarray:
+    """(n, 2) pixel positions of world points (n, 3), with the page's camera model
+    (docs/web_viewer.md: eye on a sphere about the target, 50 degree vertical FOV)."""
+    yaw, pitch = np.radians(yaw_deg), np.radians(pitch_deg)
+    direction = np.array([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)])
+    eye = np.asarray(target) + dist * direction
+    f = -direction
+    r = np.array([f[1], -f[0], 0.0]) / np.hypot(f[0], f[1])
+    u = np.cross(r, f)
+    d = np.asarray(points) - eye
+    focal = (HEIGHT / 2) / np.tan(np.radians(25))
+    z = d @ f
+    return np.stack([WIDTH / 2 + focal * (d @ r) / z, HEIGHT / 2 - focal * (d @ u) / z], axis=1)
+
+
 def colour_mask(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> np.ndarray:
     return (np.abs(img.astype(int) - np.array(rgb)) <= tol).all(axis=-1)
 
@@ -165,8 +180,9 @@ def live_viewer():
 
 def test_page_draws_actors_and_objects_and_updates_live(live_viewer):
     browser, http_port, gateway = live_viewer
-    # Camera fixed by the URL: looking from +X toward the actors, so +Y (bob) is right.
-    browser.call("Page.navigate", url=f"http://127.0.0.1:{http_port}/?yaw=0&pitch=10&target=0.4,0,1.1&dist=3.6")
+    # Camera fixed by the URL: looking from +X toward the actors, so +Y (bob) is on
+    # the right; the target is shifted toward ann so that the HUD does not cover her.
+    browser.call("Page.navigate", url=f"http://127.0.0.1:{http_port}/?yaw=0&pitch=10&target=0.4,-0.4,1.1&dist=3.6")
     browser.wait_for("window.prehensionViewer && window.prehensionViewer.stats.postures >= 10")
     first_count = int(browser.evaluate("document.getElementById('posture-count').textContent"))
     first = browser.screenshot()
@@ -180,10 +196,19 @@ def test_page_draws_actors_and_objects_and_updates_live(live_viewer):
     # Most of the picture is background, and the actors are drawn in their colours.
     assert colour_mask(first, BACKGROUND, 6).mean() > 0.5
     ann, bob = colour_mask(first, ANN, 30), colour_mask(first, BOB, 30)
-    assert ann.sum() > 400 and bob.sum() > 400, (ann.sum(), bob.sum())
+    assert ann.sum() > 500 and bob.sum() > 500, (ann.sum(), bob.sum())
     # ann stands at y = -0.6 and bob at +0.6: seen from +X, ann is left of bob.
     ann_x, bob_x = np.nonzero(ann)[1].mean(), np.nonzero(bob)[1].mean()
-    assert ann_x < WIDTH / 2 < bob_x, (ann_x, bob_x)
+    assert ann_x + 100 < bob_x, (ann_x, bob_x)
+    # Each spine (pelvis to neck, which the arms never move) is drawn where the
+    # camera model puts it.
+    from clients.web.synthetic import SyntheticStream
+
+    stream = SyntheticStream()
+    for posture, mask in zip(stream.postures(0.0), (ann, bob)):
+        spine = posture.joints[[0, 1]].mean(axis=0)
+        x, y = project(spine[None], 0, 10, (0.4, -0.4, 1.1), 3.6)[0].round().astype(int)
+        assert mask[y - 4:y + 5, x - 4:x + 5].any(), (posture.actor, x, y)
     # The actors are upright: their pixels span a good part of the height.
     rows = np.nonzero(ann)[0]
     assert rows.max() - rows.min() > HEIGHT / 5
