@@ -28,6 +28,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import zmq
+import zmq.asyncio
+from websockets.asyncio.server import serve
+from websockets.datastructures import Headers
+from websockets.exceptions import ConnectionClosed
+from websockets.http11 import Response
+
 import protocol
 from clients.web.state import ClientSlots, LatestState, WebError, browser_json
 
@@ -164,9 +171,6 @@ class Gateway:
     # -- HTTP / WebSocket side ---------------------------------------------------
 
     def _process_request(self, connection: Any, request: Any) -> Any:
-        from websockets.datastructures import Headers
-        from websockets.http11 import Response
-
         path = request.path.split("?", 1)[0]
         if path == WS_PATH:
             origin = request.headers.get("Origin")
@@ -210,8 +214,6 @@ class Gateway:
             log.info("browser disconnected: %s (%d now)", peer, len(self._clients))
 
     async def _send_loop(self, ws: Any, slots: ClientSlots, wake: asyncio.Event) -> None:
-        from websockets.exceptions import ConnectionClosed
-
         try:
             while True:
                 await wake.wait()
@@ -247,10 +249,6 @@ class Gateway:
     async def run(self, stop: asyncio.Event, ready: Any = None) -> None:
         """Serve until ``stop`` is set. ``ready(port)`` is called once listening.
         Raises WebError if the HTTP address cannot be bound or the endpoint is bad."""
-        import zmq
-        import zmq.asyncio
-        from websockets.asyncio.server import serve
-
         ctx = zmq.asyncio.Context()
         sub = ctx.socket(zmq.SUB)
         sub.setsockopt(zmq.LINGER, 0)
