@@ -14,6 +14,7 @@ import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -53,7 +54,8 @@ class Browser:
              "--disable-extensions", "--disable-dev-shm-usage", "--remote-debugging-address=127.0.0.1",
              "--remote-debugging-port=0", f"--user-data-dir={self.profile}",
              f"--window-size={WIDTH},{HEIGHT}", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+            start_new_session=True)  # its own process group: close() ends its helpers too
         try:
             port = self._devtools_port()
             deadline = time.monotonic() + 10
@@ -132,7 +134,15 @@ class Browser:
                 except subprocess.TimeoutExpired:
                     self.proc.kill()
                     self.proc.wait(timeout=5)
-            shutil.rmtree(self.profile, ignore_errors=True)
+            try:  # renderer and zygote processes of this browser only (its group)
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            for _ in range(3):
+                shutil.rmtree(self.profile, ignore_errors=True)
+                if not os.path.exists(self.profile):
+                    break
+                time.sleep(0.2)
 
 
 def project(points: np.ndarray, yaw_deg: float, pitch_deg: float, target, dist: float) -> np.ndarray:
