@@ -412,7 +412,10 @@
       row.className = "actor";
       const sw = document.createElement("span");
       sw.className = "sw"; sw.style.background = actorColor(name);
-      row.append(sw, name + " · seq " + p.seq);
+      const m = state.models[name];
+      // Bones need the model's joint tree, with one parent per posture joint.
+      const note = !m ? " · no model yet" : m.joint_parents.length * 3 !== p.joints.length ? " · model/posture mismatch" : "";
+      row.append(sw, name + " · seq " + p.seq + note);
       const hands = document.createElement("div");
       hands.className = "hands";
       hands.textContent = ["right", "left"].filter((s) => p.hands && p.hands[s]).map((s) => {
