@@ -125,6 +125,7 @@ class Gateway:
         self._clients: set[ClientSlots] = set()
         self._static = _load_static()
         self._log_budget = 20  # warnings about bad messages before going quiet
+        self._skipped_gone = 0  # texts skipped for browsers that have since left
 
     # -- ZeroMQ side -------------------------------------------------------------
 
@@ -148,6 +149,10 @@ class Gateway:
         except WebError as exc:
             self._drop("not_forwarded", str(exc))
             return
+        except Exception as exc:  # a valid message this gateway mishandles: keep serving
+            log.exception("could not convert a server message for browsers")
+            self._drop("gateway_error", repr(exc))
+            return
         self.publish(key, text)
 
     def publish(self, key: str, text: str) -> None:
@@ -164,7 +169,7 @@ class Gateway:
     async def _report(self) -> None:
         while True:
             await asyncio.sleep(1.0)
-            self.stats.skipped = sum(s.replaced for s in self._clients)
+            self.stats.skipped = self._skipped_gone + sum(s.replaced for s in self._clients)
             text = json.dumps({"type": "gateway", "t_gw_ns": time.time_ns(), **self.stats.as_json()})
             self.publish("gateway", text)
 
@@ -210,6 +215,7 @@ class Gateway:
         finally:
             sender.cancel()
             self._clients.discard(slots)
+            self._skipped_gone += slots.replaced
             self.stats.clients = len(self._clients)
             log.info("browser disconnected: %s (%d now)", peer, len(self._clients))
 

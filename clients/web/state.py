@@ -85,7 +85,7 @@ def _mesh_vertices(params: Any) -> np.ndarray | None:
         else:
             v = np.asarray(raw, dtype=np.float64)
         v = v.reshape(-1, 3)
-    except (ValueError, TypeError):
+    except (ValueError, TypeError, OverflowError):
         return None
     if not len(v) or not np.isfinite(v).all():
         return None
@@ -102,7 +102,7 @@ def _mesh_faces(params: Any, n_vertices: int) -> np.ndarray | None:
         else:
             f = np.asarray(raw, dtype=np.int64)
         f = f.reshape(-1, 3)
-    except (ValueError, TypeError):
+    except (ValueError, TypeError, OverflowError):
         return None
     if not len(f) or f.min() < 0 or f.max() >= n_vertices:
         return None

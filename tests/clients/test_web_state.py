@@ -198,3 +198,24 @@ def test_importing_the_entry_module_stays_light():
                          cwd=ROOT, timeout=30)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("params", [
+    {"vertices": [[0, 0, 0], [1, 1, 1], [2, 0, 0]], "faces": [[0, 1, 2 ** 64 - 1]]},
+    {"vertices": "nonsense", "faces": [[0, 1, 2]]},
+    {"vertices": [[0, 0], [1, 1]], "faces": None},
+    {"vertices": b"\x00\x01", "faces": b"\x00"},
+    {"bounds": [[0, 0], [1]]},
+])
+def test_odd_mesh_params_still_give_a_scene(params):
+    data = json.loads(browser_json(roundtrip(mesh_scene(params)), 0)[1])
+    assert data["objects"][0]["shape"] == "mesh"
+
+
+def test_odd_composite_parts_still_give_a_scene():
+    params = {"parts": [{"shape": "box", "params": {"extents": [1, 1, 1]}, "pose": "no"}, 3,
+                        {"shape": "sphere", "params": 5}]}
+    scene = protocol.Scene(1, (), (protocol.SceneObject("c", "composite", params, np.eye(4)),))
+    parts = json.loads(browser_json(roundtrip(scene), 0)[1])["objects"][0]["parts"]
+    assert [p["shape"] for p in parts] == ["box", "sphere"]
+    assert parts[0]["pose"] is None and parts[1]["params"] == {}
