@@ -18,6 +18,7 @@ demo: $(STAMP)
 	$(BIN)/prehension demo
 
 test: $(STAMP)
+	bash .ci/install-chromium.sh   # the web viewer's browser tests drive Debian's headless Chromium
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
