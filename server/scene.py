@@ -65,9 +65,13 @@ MU = 0.5
 #: the 6-D hull of a two-hand wrap (40 contacts) near 0.1 s instead of 0.5 s; epsilon
 #: comes out ~10 % lower (an inner approximation of the cone).
 QUALITY_EDGES = 4
+#: Seconds both actors hold the object during a give before the giver lets go.
+GIVE_SHARE_TIME = 0.3
 #: The offered hand of a handshake, in the offering actor's body frame, per metre of
 #: height (right hand; the left mirrors y): in front of the navel, near the midline.
 HANDSHAKE_POSITION_PER_H = (0.235, -0.045, 0.57)
+#: The offered palm's normal in the body frame (right hand; the left mirrors y).
+HANDSHAKE_PALM = (0.0, 1.0, 0.0)
 #: Palm-as-frustum radii over the palm's half cross-section diagonal (wrist, fingers):
 #: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
 PALM_FRUSTUM_RADII = (1.12, 1.04)
@@ -254,6 +258,13 @@ class _ReleaseJob:
     stage: str = "opening"
     on_done: Callable | None = None
     reason: str = "release"
+
+
+@dataclass
+class _TimerJob:
+    at: float
+    fn: Callable
+    stage: str = "waiting"
 
 
 @dataclass
@@ -568,7 +579,10 @@ class Scene:
             rel = self._start_release(giver, sides, max(0.5 * c.duration, 0.2), c.profile, c.n)
             rel.on_done = released
 
-        job.on_done = received
+        def shared(grasp_job: _GraspJob) -> None:  # both hold it for a moment, then the giver lets go
+            self._jobs.append(_TimerJob(self.time + GIVE_SHARE_TIME, lambda: received(grasp_job)))
+
+        job.on_done = shared
         self._start_grasp(job)
         self._jobs.append(seq)
         return {**self._grasp_reply(job), "from": c.from_actor, "to": c.to_actor}
@@ -586,7 +600,7 @@ class Scene:
         sign = 1.0 if side == "right" else -1.0
         local = np.eye(4)
         local[:3, 3] = (x * H, sign * y * H, z * H)
-        palm_normal = np.array([0.0, sign, 0.0])  # Z: out of the palm, toward the midline
+        palm_normal = np.array(HANDSHAKE_PALM) * np.array([1.0, sign, 1.0])  # Z: out of the palm
         fingers = np.array([1.0, 0.0, 0.0])
         local[:3, :3] = np.column_stack([fingers, np.cross(palm_normal, fingers), palm_normal])
         ik = offerer.ik[side].solve(local, offerer.q)
@@ -794,6 +808,9 @@ class Scene:
             self._advance_grasp(job, t)
         elif isinstance(job, _ReleaseJob):
             self._advance_release(job, t)
+        elif isinstance(job, _TimerJob) and t + 1e-9 >= job.at:
+            job.stage = "done"
+            job.fn()
 
     def _advance_grasp(self, job: _GraspJob, t: float) -> None:
         a = self.actors.get(job.actor)

@@ -1,0 +1,170 @@
+"""Scene unit tests: each command, its error codes, held objects following the hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from server.command_schema import parse_command
+from server.scene import Scene, SceneError
+
+
+def P(cmd, **args):
+    return parse_command(cmd, args)
+
+
+def run(scene: Scene, seconds: float, dt: float = 1 / 30) -> None:
+    end = scene.time + seconds
+    while scene.time < end - 1e-9:
+        scene.step(dt)
+
+
+@pytest.fixture
+def scene() -> Scene:
+    s = Scene(quality=False)
+    s.apply(P("add_actor", name="alice"))
+    s.apply(P("add_object", name="cube", shape="cube", params={"size": 0.3}, position=[0.45, 0, 1.0]))
+    return s
+
+
+def kinds(scene: Scene) -> list[str]:
+    return [e.kind for e in scene.events]
+
+
+def test_grasp_runs_the_hand_timeline_and_holds(scene):
+    result = scene.apply(P("grasp", actor="alice", object="cube", hands="both", duration=0.6))
+    assert result["hands"] == ["right", "left"]
+    hand = scene.actors["alice"].hands["right"]
+    assert hand.phase == "reaching"
+    run(scene, 0.7)
+    assert hand.phase in ("closing", "holding")
+    run(scene, 0.4)
+    assert hand.phase == "holding"
+    assert kinds(scene) == ["grasp_started", "grasped"]
+    assert scene.holders("cube") == [("alice", "right"), ("alice", "left")]
+    assert scene.max_penetration()[0] <= 1e-3
+    posture = scene.posture_message("alice")
+    assert posture.hands["right"].phase == "holding" and posture.hands["right"].object == "cube"
+    assert posture.active.any()
+    msg = scene.scene_message()
+    assert msg.objects[0].held_by == "alice"
+
+
+def test_held_object_moves_with_the_hand_and_release_leaves_it(scene):
+    scene.apply(P("grasp", actor="alice", object="cube", hands="both", duration=0.6))
+    run(scene, 1.2)
+    a = scene.actors["alice"]
+    rel = np.linalg.inv(a.hand_center("right")) @ scene.objects["cube"].pose
+    target = a.hand_center("right").copy()
+    target[2, 3] += 0.03
+    scene.drive_hand("alice", "right", target)
+    np.testing.assert_allclose(np.linalg.inv(a.hand_center("right")) @ scene.objects["cube"].pose, rel, atol=1e-9)
+    assert scene.objects["cube"].pose[2, 3] > 1.0 + 0.02
+    before = scene.objects["cube"].pose.copy()
+    scene.apply(P("release", actor="alice", duration=0.4))
+    run(scene, 0.6)
+    assert kinds(scene)[-1] == "released"
+    assert scene.holders("cube") == []
+    np.testing.assert_array_equal(scene.objects["cube"].pose, before)
+    assert a.hands["right"].phase == "idle"
+
+
+def test_error_codes(scene):
+    cases = [
+        (P("grasp", actor="bob", object="cube"), "unknown_actor"),
+        (P("grasp", actor="alice", object="ball"), "unknown_object"),
+        (P("grasp", actor="alice", object="alice.head"), "bad_request"),
+        (P("add_actor", name="cube"), "bad_request"),
+        (P("release", actor="alice"), "bad_request"),
+        (P("move_object", name="nothing", position=[0, 0, 0]), "unknown_object"),
+        (P("remove_actor", name="nobody"), "unknown_actor"),
+        (P("give", **{"from": "alice", "to": "alice2", "object": "cube"}), "unknown_actor"),
+    ]
+    for command, code in cases:
+        with pytest.raises(SceneError) as info:
+            scene.apply(command)
+        assert info.value.code == code, command
+    scene.apply(P("add_object", name="far", shape="cube", params={"size": 0.05}, position=[3, 0, 1]))
+    with pytest.raises(SceneError) as info:
+        scene.apply(P("grasp", actor="alice", object="far"))
+    assert info.value.code == "unreachable"
+    scene.apply(P("grasp", actor="alice", object="cube", hands="both"))
+    with pytest.raises(SceneError) as info:
+        scene.apply(P("grasp", actor="alice", object="cube", hands="right"))
+    assert info.value.code == "busy"
+    with pytest.raises(SceneError) as info:
+        scene.apply(P("move_object", name="cube", position=[0, 0, 0]))
+    assert info.value.code == "busy"
+
+
+def test_move_remove_and_reset(scene):
+    scene.apply(P("move_object", name="cube", position=[0.5, 0.1, 0.9]))
+    assert scene.objects["cube"].pose[0, 3] == pytest.approx(0.5)
+    scene.apply(P("move_object", name="cube", position=[0.45, 0, 1.0]))
+    scene.apply(P("grasp", actor="alice", object="cube", hands="both", duration=0.5))
+    run(scene, 1.0)
+    scene.apply(P("remove_object", name="cube"))
+    run(scene, 0.8)
+    assert "cube" not in scene.objects
+    assert scene.actors["alice"].hands["left"].phase == "idle"
+    scene.apply(P("remove_actor", name="alice"))
+    assert scene.actor_names() == []
+    scene.apply(P("add_actor", name="x"))
+    scene.apply(P("reset"))
+    assert scene.actor_names() == [] and scene.object_names() == []
+
+
+def test_give_between_actors_shares_then_passes(scene):
+    s = Scene(quality=False)
+    s.apply(P("add_actor", name="alice"))
+    s.apply(P("add_actor", name="bob", position=[0.92, 0, 0], yaw=180))
+    s.apply(P("add_object", name="bottle", shape="frustum",
+              params={"bottom_radius": 0.045, "top_radius": 0.02, "height": 0.32}, position=[0.42, 0, 1.1]))
+    s.apply(P("grasp", actor="alice", object="bottle", hands="right", duration=0.6))
+    run(s, 1.0)
+    s.apply(P("give", **{"from": "alice", "to": "bob", "object": "bottle", "duration": 0.6}))
+    shared = False
+    for _ in range(60):
+        s.step(1 / 30)
+        shared |= len(s.holders("bottle")) == 2
+    assert shared
+    assert [e.kind for e in s.events][-2:] == ["released", "given"]
+    assert s.holders("bottle") == [("bob", "right")]
+
+
+def test_body_part_is_an_object_that_follows_its_owner():
+    s = Scene(quality=False)
+    s.apply(P("add_actor", name="alice"))
+    s.apply(P("add_actor", name="bob", position=[0.5, 0, 0], yaw=180))
+    s.apply(P("grasp", actor="alice", object="bob.head", hands="both", duration=0.6))
+    assert "bob.head" in s.object_names()
+    head = s.get_object("bob.head")
+    assert head.shape == "mesh"
+    bob = s.actors["bob"]
+    np.testing.assert_allclose(head.pose[:3, 3], bob.volume_pose[[v.name for v in bob.model.volumes].index("head")][:3, 3])
+    run(s, 1.2)
+    assert [e.kind for e in s.events] == ["grasp_started", "grasped"]
+    assert s.max_penetration()[0] <= 1e-3
+
+
+def test_drive_hand_blocks_fingers_on_contact():
+    s = Scene(quality=False)
+    s.apply(P("add_actor", name="alice"))
+    a = s.actors["alice"]
+    pose = a.hand_center("right").copy()
+    pose[:3, 3] += [0.25, 0.0, 0.35]
+    out = s.drive_hand("alice", "right", pose, {"index_fl1": -40.0})
+    assert out["phase"] == "approach"
+    assert a.q[a.model.dof("r_index_fl1")] == pytest.approx(-40.0)
+    # a plate 5 cm in front of the palm: curling the fingers is blocked at its surface
+    hc = a.hand_center("right")
+    centre = hc[:3, 3] + hc[:3, 2] * 0.06
+    s.apply(P("add_object", name="plate", shape="box", params={"extents": [0.3, 0.02, 0.3]},
+              position=centre.tolist()))
+    assert s.max_penetration()[0] == 0.0
+    out = s.drive_hand("alice", "right", pose, {f"{f}_fl1": -90.0 for f in ("index", "middle", "ring", "pinky")})
+    assert out["phase"] == "contact" and out["active"]
+    assert a.q[a.model.dof("r_middle_fl1")] > -90.0
+    assert s.max_penetration()[0] <= 1e-3
+    with pytest.raises(SceneError):
+        s.drive_hand("alice", "right", np.eye(3))
