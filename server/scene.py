@@ -75,6 +75,8 @@ HANDSHAKE_PALM = (0.0, 1.0, 0.0)
 #: Palm-as-frustum radii over the palm's half cross-section diagonal (wrist, fingers):
 #: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
 PALM_FRUSTUM_RADII = (1.12, 1.04)
+#: Obstacles farther than this many hand lengths from a closing hand's center are left out.
+REACH_PER_L = 1.5
 #: Icosphere subdivisions of a head grasped as a mesh.
 HEAD_SUBDIVISIONS = 2
 
@@ -471,10 +473,14 @@ class Scene:
                 if other is not a:
                     things += other.volumes()
             for name, obj in things:
-                d = obj.query(spheres[:, :3]).distance - spheres[:, 3]
+                # only sensors inside the thing's bounding ball can be inside the thing
+                near = np.linalg.norm(spheres[:, :3] - obj.center, axis=1) - spheres[:, 3] < obj.bounding_radius
+                if not near.any():
+                    continue
+                d = obj.query(spheres[near, :3]).distance - spheres[near, 3]
                 k = int(np.argmin(d))
                 if -d[k] > deepest:
-                    deepest, where = float(-d[k]), f"{a.name}/{a.model.sensor_names[idx[k]]} in {name}"
+                    deepest, where = float(-d[k]), f"{a.name}/{a.model.sensor_names[idx[near][k]]} in {name}"
         return deepest, where
 
     # -- commands ----------------------------------------------------------------------------
@@ -848,7 +854,8 @@ class Scene:
         for side in job.sides:
             q = preshape(a.model, side, st, a.q) if job.decision is not None else a.q.copy()
             specs.append(ClosingHand(a.model, side, st, q, a.base, label=f"{a.name}/{side}"))
-        obstacles, obstacle_names, spheres, sphere_names = self._world_for(a, job.sides, name)
+        obstacles, obstacle_names, spheres, sphere_names = self._near_hands(a, job.sides,
+                                                                            *self._world_for(a, job.sides, name))
         result = close_hands(specs, [target, *obstacles], [name, *obstacle_names], spheres, sphere_names)
         job.closing = result
         for side, hres in zip(job.sides, result.hands):
@@ -1028,6 +1035,22 @@ class Scene:
         spheres = np.concatenate(spheres) if spheres else np.zeros((0, 4))
         return obstacles, names, spheres, sphere_names
 
+    def _near_hands(self, a: Actor, sides, obstacles, names, spheres, sphere_names):
+        """Keep the obstacles and static spheres a closing hand could reach: within
+        :data:`REACH_PER_L` hand lengths of one of the hand centers (a cull; the closing
+        itself tests every sensor against what is kept)."""
+        centres = np.array([a.hand_center(s)[:3, 3] for s in sides])
+        reach = REACH_PER_L * a.model.hand_length
+        keep = [i for i, o in enumerate(obstacles)
+                if np.min(np.linalg.norm(centres - o.center, axis=1)) < reach + o.bounding_radius]
+        if len(spheres):
+            d = np.min(np.linalg.norm(spheres[:, None, :3] - centres[None], axis=-1), axis=1) - spheres[:, 3]
+            near = np.flatnonzero(d < reach)
+        else:
+            near = np.zeros(0, int)
+        return ([obstacles[i] for i in keep], [names[i] for i in keep], spheres[near],
+                [sphere_names[i] for i in near])
+
     def _resolve_target(self, name: str, grasper: Actor, create: bool = True) -> str:
         """The object name a command refers to (an object, ``actor.part`` or ``actor``)."""
         if name in self.objects or name in self.body_parts:
@@ -1120,7 +1143,7 @@ class Scene:
     # -- live hands ------------------------------------------------------------------------------
 
     def _obstacles_for_live(self, a: Actor, side: str):
-        obstacles, names, spheres, _ = self._world_for(a, (side,), "")
+        obstacles, names, spheres, _ = self._near_hands(a, (side,), *self._world_for(a, (side,), ""))
         return obstacles, spheres
 
     def _blocked_fingers(self, a: Actor, side: str, q_goal: np.ndarray) -> None:
