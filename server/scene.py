@@ -69,12 +69,12 @@ QUALITY_EDGES = 4
 GIVE_SHARE_TIME = 0.3
 #: The offered hand of a handshake, in the offering actor's body frame, per metre of
 #: height (right hand; the left mirrors y): in front of the navel, near the midline.
-HANDSHAKE_POSITION_PER_H = (0.235, -0.045, 0.57)
+HANDSHAKE_POSITION_PER_H = (0.24, -0.03, 0.60)
 #: The offered palm's normal in the body frame (right hand; the left mirrors y).
 HANDSHAKE_PALM = (0.0, 1.0, 0.0)
-#: Palm-as-frustum radii over the palm's half cross-section diagonal (wrist, fingers):
+#: Palm-as-frustum radii over the half diagonal of the palm's length x thickness section:
 #: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
-PALM_FRUSTUM_RADII = (1.12, 1.04)
+PALM_FRUSTUM_RADII = (1.06, 1.02)
 #: Obstacles farther than this many hand lengths from a closing hand's center are left out.
 REACH_PER_L = 1.5
 #: Icosphere subdivisions of a head grasped as a mesh.
@@ -193,14 +193,17 @@ class Actor:
 
 def palm_frustum_params(model: ActorModel, side: str) -> tuple[dict, np.ndarray]:
     """A frustum enclosing one palm (the handshake's grasped volume): params, and its pose
-    in the palm volume's frame (its axis along the palm's length)."""
+    in the palm volume's frame. Its axis runs across the palm (along the hand's breadth,
+    toward the thumb), so a hand wrapping it curls its fingers around the palm's length
+    and thickness, as in a handshake; its radii enclose the palm box's cross-section."""
     palm = next(v for v in model.volumes if v.name == PREFIX[side] + "palm")
     b, t, length = palm.params["extents"]
-    half_diagonal = math.hypot(b / 2, t / 2)
-    # the palm box's local +Z points from the fingers to the wrist (body up at rest)
-    params = {"bottom_radius": PALM_FRUSTUM_RADII[1] * half_diagonal,
-              "top_radius": PALM_FRUSTUM_RADII[0] * half_diagonal, "height": float(length)}
-    return params, np.eye(4)
+    half_diagonal = math.hypot(t / 2, length / 2)
+    params = {"bottom_radius": PALM_FRUSTUM_RADII[0] * half_diagonal,
+              "top_radius": PALM_FRUSTUM_RADII[1] * half_diagonal, "height": float(b)}
+    local = np.eye(4)
+    local[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]  # frustum Z -> palm X
+    return params, local
 
 
 def head_mesh(radius: float):

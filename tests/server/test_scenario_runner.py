@@ -29,6 +29,10 @@ EXPECTED = {
                            ("grasped", "bob"), ("released", "alice"), ("given", None), ("grasp_started", "alice"),
                            ("grasped", "alice"), ("released", "bob"), ("given", None)],
     "two_hands_mesh_head.toml": [("grasp_started", "alice"), ("grasped", "alice")],
+    "handshake.toml": [("grasp_started", "bob"), ("grasped", "bob"), ("grasp_started", "alice"),
+                       ("grasped", "alice")],
+    "holding_each_other.toml": [("grasp_started", "alice"), ("grasped", "alice"), ("grasp_started", "bob"),
+                                ("grasped", "bob")],
 }
 
 
@@ -83,7 +87,13 @@ def test_example_runs_with_its_events_and_no_deep_sensor(name, tmp_path):
     events = [(e["kind"], e.get("actor")) for e in summary["events"]]
     assert events == EXPECTED[name]
     assert summary["sim_time_s"] >= scenario.duration - 1 / RATE
-    assert all(g["object_contacts"] > 0 and g["quality"] is not None for g in summary["grasps"])
+    assert len(summary["grasps"]) == sum(k == "grasped" for k, _ in events)
+    for g in summary["grasps"]:
+        assert g["contacts"], g["object"]
+        # every grasp touches its object, except the handshake's second hand, which closes
+        # around the other hand (its sensors and wrist) as much as on the palm volume
+        assert g["object_contacts"] > 0 or name == "handshake.toml"
+        assert (g["quality"] is not None) == (g["object_contacts"] > 0)
     assert summary["max_penetration_m"] <= 1e-3
     messages = list(read_recording(tmp_path / "recording.prec"))
     assert {type(m) for m in messages} >= {protocol.Model, protocol.Posture, protocol.Scene, protocol.Event}
