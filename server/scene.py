@@ -76,7 +76,7 @@ HANDSHAKE_PALM = (0.0, 1.0, 0.0)
 #: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
 PALM_FRUSTUM_RADII = (1.06, 1.02)
 #: Obstacles farther than this many hand lengths from a closing hand's center are left out.
-REACH_PER_L = 1.5
+REACH_PER_L = 1.2
 #: Icosphere subdivisions of a head grasped as a mesh.
 HEAD_SUBDIVISIONS = 2
 
@@ -157,6 +157,11 @@ class Actor:
         self.seq = 0
         self.contact_mask = np.array([not n.endswith(EXCLUDED_SENSOR) for n in model.sensor_names])
         self._volume_objects = [make_object(v.shape, v.params) for v in model.volumes]
+        # the same volumes at the identity pose, queried with points moved into each
+        # volume's frame: distances are invariant under rigid motion, and no pose is set
+        self._local_volumes = [make_object(v.shape, v.params) for v in model.volumes]
+        self._local_centres = np.array([o.center for o in self._local_volumes])
+        self._local_radii = np.array([o.bounding_radius for o in self._local_volumes])
         self.version = 0  # +1 at every posture change
         self._volumes_version = -1
         self.refresh()
@@ -179,6 +184,23 @@ class Actor:
             self._volumes_version = self.version
         return [(f"{self.name}.{v.name}", o) for v, o in zip(self.model.volumes, self._volume_objects)
                 if v.name != exclude]
+
+    def deepest_in_body(self, spheres: np.ndarray) -> tuple[float, int, int]:
+        """Deepest of ``spheres`` (k, 4) world inside this actor's body volumes:
+        (depth metres, sphere index, volume index); depth 0 and -1s when none is inside."""
+        best = (0.0, -1, -1)
+        R, t = self.volume_pose[:, :3, :3], self.volume_pose[:, :3, 3]
+        centres = np.einsum("vij,vj->vi", R, self._local_centres) + t
+        for v, obj in enumerate(self._local_volumes):
+            near = np.linalg.norm(spheres[:, :3] - centres[v], axis=1) - spheres[:, 3] < self._local_radii[v]
+            if not near.any():
+                continue
+            local = (spheres[near, :3] - t[v]) @ R[v]
+            d = obj.query(local).distance - spheres[near, 3]
+            k = int(np.argmin(d))
+            if -d[k] > best[0]:
+                best = (float(-d[k]), int(np.flatnonzero(near)[k]), v)
+        return best
 
     def active_flags(self) -> np.ndarray:
         flags = np.zeros(len(self.model.sensor_names), bool)
@@ -225,6 +247,7 @@ class BodyPart:
     volume: int  # index into model.volumes
     local: np.ndarray  # (4, 4) object frame in the volume's frame
     obj: SolidObject
+    version: int = -1  # the owner's posture version the pose was taken at
 
 
 # -- jobs: the multi-step actions -------------------------------------------------------------
@@ -474,7 +497,10 @@ class Scene:
             things = [(n, self.get_object(n)) for n in names if not self._owned_by(n, a.name)]
             for other in self.actors.values():
                 if other is not a:
-                    things += other.volumes()
+                    depth, k, v = other.deepest_in_body(spheres)
+                    if depth > deepest:
+                        deepest = depth
+                        where = f"{a.name}/{a.model.sensor_names[idx[k]]} in {other.name}.{other.model.volumes[v].name}"
             for name, obj in things:
                 # only sensors inside the thing's bounding ball can be inside the thing
                 near = np.linalg.norm(spheres[:, :3] - obj.center, axis=1) - spheres[:, 3] < obj.bounding_radius
@@ -1103,8 +1129,10 @@ class Scene:
         """Body parts follow their owners; held objects follow their primary holder."""
         for bp in self.body_parts.values():
             owner = self.actors.get(bp.owner)
-            if owner is not None:
+            if owner is not None and bp.version != owner.version:
                 bp.obj.pose = owner.volume_pose[bp.volume] @ bp.local
+                bp.version = owner.version
+                self._changed = True
         for name, holders in self.held_by.items():
             if not holders or name in self.body_parts:
                 continue
