@@ -351,7 +351,13 @@ class Scene:
         }.get(type(command))
         if handler is None:
             raise SceneError("bad_request", f"{command.cmd}: not a scene command")
-        return handler(command)
+        parts = set(self.body_parts)
+        try:
+            return handler(command)
+        except SceneError:
+            for name in set(self.body_parts) - parts:  # body parts looked up for nothing
+                del self.body_parts[name]
+            raise
 
     def step(self, dt: float) -> None:
         """Advance the scene by ``dt`` seconds (> 0): motions, transitions, held objects."""
@@ -371,6 +377,8 @@ class Scene:
         for job in list(self._jobs):
             self._advance(job, t)
         self._jobs = [j for j in self._jobs if j.stage not in ("done", "failed")]
+        if all(isinstance(j, _SequenceJob) for j in self._jobs):  # nothing left to drive them
+            self._jobs = []
 
     def drive_hand(self, actor: str, side: str, hand_center_world: np.ndarray,
                    flexion: dict[str, float] | np.ndarray | None = None) -> dict:
@@ -428,7 +436,8 @@ class Scene:
 
     def idle(self) -> bool:
         """True when no action is running (every hand idle, holding or live)."""
-        return not self._jobs and not any(h.busy() for a in self.actors.values() for h in a.hands.values())
+        running = [j for j in self._jobs if not isinstance(j, _SequenceJob)]
+        return not running and not any(h.busy() for a in self.actors.values() for h in a.hands.values())
 
     def actor_names(self) -> list[str]:
         return list(self.actors)
@@ -582,7 +591,7 @@ class Scene:
     def _release(self, c: cs.Release) -> dict:
         a = self._actor(c.actor)
         if c.object is not None:
-            self._resolve_target(c.object, a, create=False)
+            self._resolve_target(c.object, a)
         sides = self._holding_sides(a, c.object, c.hands)
         job = self._start_release(a, sides, c.duration, c.profile, c.n)
         return {"actor": a.name, "hands": list(job.sides), "objects": sorted({a.hands[s].object or "" for s in sides} - {""})}
@@ -590,7 +599,7 @@ class Scene:
     def _give(self, c: cs.Give) -> dict:
         giver = self._actor(c.from_actor)
         self._actor(c.to_actor)
-        name = self._resolve_target(c.object, self._actor(c.to_actor), create=False)
+        name = self._resolve_target(c.object, self._actor(c.to_actor))
         giver_sides = tuple(s for s, h in giver.hands.items() if h.phase == "holding" and h.object == name)
         if not giver_sides:
             raise SceneError("bad_request", f"give: {c.from_actor} does not hold {name!r}")
@@ -675,7 +684,7 @@ class Scene:
                               c.profile, c.n, stage="approaching")
             close.on_done = lambda _j: setattr(seq, "stage", "done")
             try:
-                self._resolve_target(target, offerer, create=True)
+                self._resolve_target(target, offerer)
             except SceneError:
                 seq.stage = "failed"
                 return
@@ -705,8 +714,8 @@ class Scene:
     def _plan_grasp(self, actor: str, target: str, hands: str, strategy: str, duration: float,
                     profile: str, n: int, start: float) -> _GraspJob:
         a = self._actor(actor)
-        name = self._resolve_target(target, a, create=False)
-        obj = self._target_object(name, a)
+        name = self._resolve_target(target, a)
+        obj = self.get_object(name)
         sides = None if hands == "auto" else (("right", "left") if hands == "both" else (hands,))
         holders = self.held_by.get(name, [])
         part = self._free_part(obj, name, holders, sides)
@@ -874,7 +883,7 @@ class Scene:
         """Run the multi-sensor closing against the world as it is now; start the finger motion."""
         name = job.object
         try:
-            target = self._target_object(name, a)
+            target = self.get_object(name)
         except SceneError:
             self._fail(job, a, f"{name!r} is gone")
             return
@@ -899,7 +908,7 @@ class Scene:
     def _hold(self, job: _GraspJob, a: Actor) -> None:
         name = job.object
         try:
-            obj = self._target_object(name, a)
+            obj = self.get_object(name)
         except SceneError:
             self._fail(job, a, f"{name!r} is gone")
             return
@@ -1080,7 +1089,7 @@ class Scene:
         return ([obstacles[i] for i in keep], [names[i] for i in keep], spheres[near],
                 [sphere_names[i] for i in near])
 
-    def _resolve_target(self, name: str, grasper: Actor, create: bool = True) -> str:
+    def _resolve_target(self, name: str, grasper: Actor) -> str:
         """The object name a command refers to (an object, ``actor.part`` or ``actor``)."""
         if name in self.objects or name in self.body_parts:
             return name
@@ -1121,9 +1130,6 @@ class Scene:
         self.body_parts[name] = bp
         self._changed = True
         return name
-
-    def _target_object(self, name: str, grasper: Actor) -> SolidObject:
-        return self.get_object(name)
 
     def _follow(self) -> None:
         """Body parts follow their owners; held objects follow their primary holder."""
@@ -1273,7 +1279,7 @@ class Scene:
     def _job_involves(self, job, actor: str) -> bool:
         if isinstance(job, (_GraspJob, _ReleaseJob)):
             return job.actor == actor or (getattr(job, "object", None) or "").split(".", 1)[0] == actor
-        return actor in str(job.details)
+        return actor in str(getattr(job, "details", ""))
 
     def _event(self, kind: str, details: dict) -> None:
         details = {k: v for k, v in details.items() if v is not None}

@@ -168,3 +168,68 @@ def test_drive_hand_blocks_fingers_on_contact():
     assert s.max_penetration()[0] <= 1e-3
     with pytest.raises(SceneError):
         s.drive_hand("alice", "right", np.eye(3))
+
+
+def two_actors(distance: float = 0.8) -> Scene:
+    s = Scene(quality=False)
+    s.apply(P("add_actor", name="alice"))
+    s.apply(P("add_actor", name="bob", position=[distance, 0, 0], yaw=180))
+    return s
+
+
+def test_handshake_sequence_and_busy_hands():
+    s = two_actors(0.8)
+    out = s.apply(P("handshake", actors=["alice", "bob"], duration=0.6))
+    assert out["decision"]["strategy"] == "wrap"
+    assert s.actors["alice"].hands["right"].phase == "offering"
+    assert s.actors["bob"].hands["right"].busy()
+    with pytest.raises(SceneError) as info:
+        s.apply(P("grasp", actor="bob", object="alice.head", hands="right"))
+    assert info.value.code == "busy"
+    run(s, 0.5)
+    assert s.actors["bob"].hands["right"].phase == "idle"  # waits for the offered hand
+    run(s, 1.6)
+    assert [(e.kind, e.details["actor"]) for e in s.events] == [
+        ("grasp_started", "bob"), ("grasped", "bob"), ("grasp_started", "alice"), ("grasped", "alice")]
+    assert s.holders("alice.r_hand") == [("bob", "right")]
+    assert s.holders("bob.r_palm") == [("alice", "right")]
+    assert s.get_object("alice.r_hand").shape == "frustum"
+    assert s.idle()
+    names = [o.name for o in s.scene_message().objects]
+    assert names == ["alice.r_hand", "bob.r_palm"]
+
+
+def test_frustum_parts_and_remove_actor_releases_its_body():
+    s = two_actors(0.92)
+    s.apply(P("add_object", name="cone", shape="frustum",
+              params={"bottom_radius": 0.09, "top_radius": 0.025, "height": 0.4}, position=[0.4, 0, 1.15]))
+    first = s.apply(P("grasp", actor="alice", object="cone", hands="both"))
+    assert first["decision"]["part"] == "thick"
+    run(s, 1.4)
+    second = s.apply(P("grasp", actor="bob", object="cone"))
+    assert second["decision"]["part"] == "thin"
+    s2 = two_actors(0.55)
+    s2.apply(P("grasp", actor="alice", object="bob.l_upper_arm", hands="right", duration=0.5))
+    run(s2, 0.9)
+    assert s2.holders("bob.l_upper_arm") == [("alice", "right")]
+    s2.apply(P("remove_actor", name="bob"))
+    run(s2, 0.7)
+    assert s2.actors["alice"].hands["right"].phase == "idle"
+    assert s2.object_names() == []
+    assert [e.kind for e in s2.events][-1] == "released"
+
+
+def test_events_and_snapshots_are_protocol_messages(scene):
+    import protocol
+
+    scene.apply(P("grasp", actor="alice", object="cube", hands="both", duration=0.5))
+    run(scene, 0.9)
+    events = scene.drain_events()
+    assert [e.kind for e in events] == ["grasp_started", "grasped"] and scene.drain_events() == []
+    for msg in [*events, scene.model_message("alice"), scene.posture_message("alice"), scene.scene_message()]:
+        frames = protocol.encode(msg)
+        assert protocol.decode(frames) == msg
+    p1, p2 = scene.posture_message("alice"), scene.posture_message("alice")
+    assert p2.seq == p1.seq + 1
+    assert p1.joints.shape == (len(scene.actors["alice"].model.joint_names), 3)
+    assert events[1].t_ns == round(scene.events[1].time * 1e9)
