@@ -77,6 +77,8 @@ HANDSHAKE_PALM = (0.0, 1.0, 0.0)
 PALM_FRUSTUM_RADII = (1.06, 1.02)
 #: Obstacles farther than this many hand lengths from a closing hand's center are left out.
 REACH_PER_L = 1.2
+#: ... and farther than the open hand's own extent plus this many hand lengths.
+REACH_MARGIN_PER_L = 0.25
 #: Icosphere subdivisions of a head grasped as a mesh.
 HEAD_SUBDIVISIONS = 2
 
@@ -191,10 +193,10 @@ class Actor:
         best = (0.0, -1, -1)
         R, t = self.volume_pose[:, :3, :3], self.volume_pose[:, :3, 3]
         centres = np.einsum("vij,vj->vi", R, self._local_centres) + t
-        for v, obj in enumerate(self._local_volumes):
-            near = np.linalg.norm(spheres[:, :3] - centres[v], axis=1) - spheres[:, 3] < self._local_radii[v]
-            if not near.any():
-                continue
+        diff = spheres[None, :, :3] - centres[:, None, :]
+        close = np.sqrt(np.einsum("vki,vki->vk", diff, diff)) - spheres[None, :, 3] < self._local_radii[:, None]
+        for v in np.flatnonzero(close.any(axis=1)):  # one batched cull, then only the volumes near
+            obj, near = self._local_volumes[v], close[v]
             local = (spheres[near, :3] - t[v]) @ R[v]
             d = obj.query(local).distance - spheres[near, 3]
             k = int(np.argmin(d))
@@ -1078,7 +1080,10 @@ class Scene:
         :data:`REACH_PER_L` hand lengths of one of the hand centers (a cull; the closing
         itself tests every sensor against what is kept)."""
         centres = np.array([a.hand_center(s)[:3, 3] for s in sides])
-        reach = REACH_PER_L * a.model.hand_length
+        # the hand's own extent now (open), plus a margin for the thumb swinging over
+        own = np.concatenate([a.spheres[a.model.side_sensors(s)] for s in sides])
+        extent = np.max(np.linalg.norm(own[:, None, :3] - centres[None], axis=-1).min(axis=1) + own[:, 3])
+        reach = min(REACH_PER_L * a.model.hand_length, extent + REACH_MARGIN_PER_L * a.model.hand_length)
         keep = [i for i, o in enumerate(obstacles)
                 if np.min(np.linalg.norm(centres - o.center, axis=1)) < reach + o.bounding_radius]
         if len(spheres):
