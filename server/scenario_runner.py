@@ -109,6 +109,27 @@ def read_recording(path: str | Path, max_size: int = 16 << 20) -> Iterator[proto
                     raise RecordingError(f"{path}: bad message: {exc}") from None
 
 
+class TimelinePlayer:
+    """A scenario's timeline played against a scene clock (the server's ``run_scenario``
+    uses it too): ``due(now)`` returns the ``(command, line)`` pairs whose time has come,
+    in file order, each once. Times are relative to ``start`` (scene seconds)."""
+
+    def __init__(self, scenario: Scenario, start: float = 0.0):
+        self.start = float(start)
+        self._entries = list(zip(scenario.timeline, scenario.timeline_lines))
+
+    def due(self, now: float) -> list[tuple[object, int]]:
+        out = []
+        while self._entries and self.start + self._entries[0][0][0] <= now + 1e-9:
+            (_, command), line = self._entries.pop(0)
+            out.append((command, line))
+        return out
+
+    @property
+    def done(self) -> bool:
+        return not self._entries
+
+
 @dataclass(frozen=True)
 class RunResult:
     frames: int
@@ -143,7 +164,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None, rate: float | N
     errors: list[dict] = []
     penetration: list[float] = []
     deepest = (0.0, None, 0.0)
-    timeline = list(zip(scenario.timeline, scenario.timeline_lines))
+    player = TimelinePlayer(scenario)
     setup = list(scenario.setup_commands())
     messages = 0
     known_models: set[str] = set()
@@ -200,8 +221,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None, rate: float | N
             run_command(command, None)
         frame = 0
         while True:
-            while timeline and timeline[0][0][0] <= scene.time + 1e-9:
-                (_, command), line = timeline.pop(0)
+            for command, line in player.due(scene.time):
                 run_command(command, line)
             publish(frame)
             if progress and frame % max(1, int(round(rate))) == 0:

@@ -74,3 +74,13 @@ def test_refused_command_is_an_error_event_and_exit_1(run_cli, tmp_path):
     assert f"{path}:14: unreachable" in result.stderr
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["events"][0]["kind"] == "error"
+
+
+def test_check_validates_without_running(run_cli, tmp_path):
+    path = tmp_path / "good.toml"
+    path.write_text(GOOD)
+    result = run_cli("scenario", "check", str(path))
+    assert result.returncode == 0 and "1 timeline entries" in result.stdout
+    path.write_text(GOOD.replace("duration = 0.6", "duration = -1"))
+    result = run_cli("scenario", "check", str(path))
+    assert result.returncode == 2 and f"{path}:20:" in result.stderr

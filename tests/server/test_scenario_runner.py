@@ -131,3 +131,15 @@ def test_bad_recording_is_refused(tmp_path):
     cut.write_bytes(data[:-7])  # a crashed writer: the last frame is cut short
     whole = list(read_recording(tmp_path / "run" / "recording.prec"))
     assert len(list(read_recording(cut))) == len(whole) - 1
+
+
+def test_timeline_player_gives_each_entry_once_in_order():
+    from server.scenario_runner import TimelinePlayer
+
+    scenario = load_scenario(EXAMPLES / "give_and_back.toml")
+    player = TimelinePlayer(scenario, start=10.0)
+    assert player.due(10.1) == []
+    first = player.due(10.2)
+    assert [c.cmd for c, _ in first] == ["grasp"] and first[0][1] == scenario.timeline_lines[0]
+    assert [c.cmd for c, _ in player.due(100.0)] == ["give", "give"]
+    assert player.done and player.due(200.0) == []
