@@ -10,7 +10,8 @@ first: numba kernels load from their disk cache on first use), three ways:
   what the server's tick loop costs;
 * ``runner``: ``run_scenario`` without writing: snapshots and protocol messages built,
   per-frame penetration check on (what ``prehension scenario run`` does, minus disk);
-* ``runner+disk``: the same, writing recording.prec and summary.json to a temp dir.
+* ``runner+disk``: the same, writing recording.prec and summary.json to a temp dir;
+* ``runner+disk, no check``: as ``prehension scenario run --no-check``.
 
 Prints the median real-time factor (simulated seconds per wall second) of each, on
 one core. Exit 0 whatever the figures (a miss is a finding).
@@ -70,12 +71,15 @@ def main() -> int:
     for path in files:
         scenario = load_scenario(path)
         run_scenario(scenario, None, args.rate)  # warm-up: kernels, caches
-        ways = {"scene": [], "runner": [], "runner+disk": []}
+        ways = {"scene": [], "runner": [], "runner+disk": [], "runner+disk, no check": []}
         for _ in range(args.runs):
             ways["scene"].append(scene_only(scenario, args.rate))
             ways["runner"].append(run_scenario(scenario, None, args.rate).wall_time)
             with tempfile.TemporaryDirectory() as tmp:
                 ways["runner+disk"].append(run_scenario(scenario, tmp, args.rate).wall_time)
+            with tempfile.TemporaryDirectory() as tmp:
+                ways["runner+disk, no check"].append(
+                    run_scenario(scenario, tmp, args.rate, check_penetration=False).wall_time)
         for way, walls in ways.items():
             factor = scenario.duration / median(walls)
             report.append({"file": Path(path).name, "way": way, "sim_s": scenario.duration, "rate_hz": args.rate,
@@ -84,10 +88,10 @@ def main() -> int:
     if args.json:
         print(json.dumps(report, indent=1))
     else:
-        print(f"{'file':28s} {'way':12s} {'sim s':>6s} {'wall s (median)':>16s} {'x real time':>12s}")
+        print(f"{'file':28s} {'way':22s} {'sim s':>6s} {'wall s (median)':>16s} {'x real time':>12s}")
         for r in report:
             mark = "" if r["target_met"] else f"  MISS (target {TARGET:g}x)"
-            print(f"{r['file']:28s} {r['way']:12s} {r['sim_s']:6.2f} {r['median_wall_s']:16.3f} "
+            print(f"{r['file']:28s} {r['way']:22s} {r['sim_s']:6.2f} {r['median_wall_s']:16.3f} "
                   f"{r['real_time_factor']:12.1f}{mark}")
     return 0
 

@@ -23,6 +23,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     run.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
                      help="simulated tick rate (default: the file's rate, else 60)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--no-check", action="store_true",
+                     help="skip the per-frame penetration check (faster; no penetration figures in the summary)")
     run.add_argument("--json", action="store_true", help="print the run's figures as one JSON document")
     run.set_defaults(run=_run)
     check = sub.add_parser("check", help="validate a scenario file and exit")
@@ -57,7 +59,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"frame {frame:6d}  sim {sim:7.2f} s  {fps:8.1f} frames/s", file=sys.stderr, flush=True)
 
     try:
-        result = run_scenario(scenario, args.out, args.rate, progress=progress)
+        result = run_scenario(scenario, args.out, args.rate, progress=progress, check_penetration=not args.no_check)
     except OSError as exc:
         raise CliError(f"cannot write to {args.out}: {exc.strerror or exc}") from None
     s = result.summary
@@ -68,9 +70,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(figures)
     else:
+        depth = "not checked" if args.no_check else f"{s['max_penetration_m'] * 1000:.2f} mm"
         print(f"{result.frames} frames, {result.sim_time:.2f} s simulated in {result.wall_time:.2f} s "
               f"({figures['real_time_factor'] or 0:.1f}x real time), {len(s['grasps'])} grasps, "
-              f"max penetration {s['max_penetration_m'] * 1000:.2f} mm -> {args.out}")
+              f"max penetration {depth} -> {args.out}")
         for e in s["errors"]:
             print(f"error: {scenario.filename}:{e['line']}: {e['code']}: {e['message']}", file=sys.stderr)
     return 1 if result.errors else 0

@@ -84,3 +84,13 @@ def test_check_validates_without_running(run_cli, tmp_path):
     path.write_text(GOOD.replace("duration = 0.6", "duration = -1"))
     result = run_cli("scenario", "check", str(path))
     assert result.returncode == 2 and f"{path}:20:" in result.stderr
+
+
+def test_no_check_skips_the_penetration_figures(run_cli, tmp_path):
+    path = tmp_path / "good.toml"
+    path.write_text(GOOD)
+    result = run_cli("scenario", "run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-check")
+    assert result.returncode == 0, result.stderr
+    assert "not checked" in result.stdout
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["penetration_per_frame_m"] == [] and len(summary["grasps"]) == 1
