@@ -1,29 +1,5 @@
-"""The scene: actors, objects, who holds what, and a timeline per hand (docs/scenes.md).
-
-Pure: no sockets and no clock. Time only moves in :meth:`Scene.step` (``dt`` seconds
-of simulated time); commands come in through :meth:`Scene.apply` as the typed values
-of :mod:`server.command_schema`; snapshots come out as :mod:`protocol` messages, so the
-server and the scenario runner publish or record them unchanged.
-
-Per hand: ``idle → reaching → closing → holding → releasing → idle``.
-
-* reaching: the arm follows a :class:`~server.motion.JointTrajectory` from its posture
-  at the command to the IK posture of the grasp frame while the fingers open to the
-  strategy's preshape;
-* closing: when the reach ends, the multi-sensor closing (:func:`server.sensors.close_hands`)
-  runs once against the world as it is then (objects, other actors' bodies as
-  obstacles, other actors' sensors as static spheres); the fingers then move from the
-  preshape to that closed posture over :data:`CLOSE_TIME`;
-* holding: the object's pose relative to the hand-center frame is stored; each step the
-  object is put back at ``hand_center @ relative`` of its *primary* holder, the hand
-  that has held it longest (the first in ``held_by``);
-* releasing: the object stays where it is (it stops following at once), the fingers
-  open in the first 40 % of the release time and the arm goes back to where it was
-  before the grasp in the rest.
-
-Frames: world metres, Z up; an actor's base is ``Rz(yaw)`` at its ``position``.
-Postures are degrees in ``model.dof_names`` order.
-"""
+"""The :class:`Scene`: commands, per-hand timelines, multi-actor actions, snapshots
+(docs/scenes.md). Pure: time passes only in :meth:`Scene.step`."""
 
 from __future__ import annotations
 
@@ -38,13 +14,13 @@ import protocol
 from server import command_schema as cs
 from server.errors import ServerError
 from server.grasp_decision import HandMeasures, decide
-from server.grasp_frame import FrameSearch, GraspFrame
+from server.grasp_frame import GraspFrame, hand_shape
 from server.grasp_quality import grasp_quality
-from server.ik import ArmIK
-from server.kinematics import forward_kinematics, sensor_spheres, volume_poses
-from server.model import ActorModel, FINGER_NAMES, HAND_DOFS, PREFIX, SIDES, build_model
+from server.model import HAND_DOFS, PREFIX, SIDES, ActorModel, build_model
 from server.motion import JointTrajectory
-from server.objects import SolidObject, make_object
+from server.objects import MeshObject, SolidObject, make_object
+from server.scene import live
+from server.scene.actors import Actor, BodyPart, SceneError, SceneEvent, base_pose, head_mesh, palm_frustum_params
 from server.sensors import ClosingHand, close_hands
 from server.strategies import STRATEGIES as _STRATEGIES, get_strategy, preshape
 
@@ -72,184 +48,10 @@ GIVE_SHARE_TIME = 0.3
 HANDSHAKE_POSITION_PER_H = (0.24, -0.03, 0.60)
 #: The offered palm's normal in the body frame (right hand; the left mirrors y).
 HANDSHAKE_PALM = (0.0, 1.0, 0.0)
-#: Palm-as-frustum radii over the half diagonal of the palm's length x thickness section:
-#: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
-PALM_FRUSTUM_RADII = (1.06, 1.02)
 #: Obstacles farther than this many hand lengths from a closing hand's center are left out.
 REACH_PER_L = 1.2
 #: ... and farther than the open hand's own extent plus this many hand lengths.
 REACH_MARGIN_PER_L = 0.25
-#: Icosphere subdivisions of a head grasped as a mesh.
-HEAD_SUBDIVISIONS = 2
-
-PHASES = ("idle", "reaching", "closing", "holding", "releasing", "offering", "approach", "contact")
-EXCLUDED_SENSOR = "hand_center"  # the approach sensor: no part of closing, not a contact sensor
-
-
-class SceneError(ServerError):
-    """A command the scene cannot carry out. ``code``: ``unknown_actor``,
-    ``unknown_object``, ``unreachable``, ``busy`` or ``bad_request``."""
-
-    def __init__(self, code: str, message: str):
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-    def to_error(self) -> dict[str, str]:
-        return {"code": self.code, "message": self.message}
-
-
-@dataclass(frozen=True)
-class SceneEvent:
-    """Something that happened at scene time ``time`` (seconds)."""
-
-    time: float
-    kind: str
-    details: dict
-
-
-def base_pose(position, yaw_deg: float) -> np.ndarray:
-    """(4, 4) world pose of an actor's body frame: rotation about +Z by yaw, at position."""
-    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    pose = np.eye(4)
-    pose[:2, :2] = [[c, -s], [s, c]]
-    pose[:3, 3] = position
-    return pose
-
-
-# -- actors -------------------------------------------------------------------------------
-
-
-@dataclass
-class HandTimeline:
-    """One hand's state. ``motion`` drives ``motion_dofs`` until it is done."""
-
-    side: str
-    phase: str = "idle"
-    object: str | None = None
-    strategy: str | None = None
-    motion: JointTrajectory | None = None
-    motion_dofs: np.ndarray | None = None
-    relative: np.ndarray | None = None  # (4, 4) object in the hand-center frame
-    part: Any = None
-    grasp_id: int | None = None
-    active: np.ndarray | None = None  # sensor indices touching (model order)
-    home: np.ndarray | None = None  # (11,) arm degrees before the grasp
-    pre: np.ndarray | None = None  # (11,) arm degrees at the pre-grasp pose (retreat path)
-    reserved: bool = False  # a job will use this hand later (handshake)
-
-    def busy(self) -> bool:
-        return self.reserved or self.phase not in ("idle", "holding", "approach", "contact")
-
-    def state(self) -> protocol.HandState:
-        return protocol.HandState(self.phase, self.object, self.strategy)
-
-
-class Actor:
-    """An actor in the scene: model, base pose, posture and two hand timelines."""
-
-    def __init__(self, name: str, model: ActorModel, base: np.ndarray):
-        self.name = name
-        self.model = model
-        self.base = base
-        self.q = model.rest_posture()
-        self.hands = {side: HandTimeline(side) for side in SIDES}
-        self.search = FrameSearch(model, base)
-        self.ik = {side: ArmIK(model, side) for side in SIDES}
-        self.seq = 0
-        self.contact_mask = np.array([not n.endswith(EXCLUDED_SENSOR) for n in model.sensor_names])
-        self._volume_objects = [make_object(v.shape, v.params) for v in model.volumes]
-        # the same volumes at the identity pose, queried with points moved into each
-        # volume's frame: distances are invariant under rigid motion, and no pose is set
-        self._local_volumes = [make_object(v.shape, v.params) for v in model.volumes]
-        self._local_centres = np.array([o.center for o in self._local_volumes])
-        self._local_radii = np.array([o.bounding_radius for o in self._local_volumes])
-        self.version = 0  # +1 at every posture change
-        self._volumes_version = -1
-        self.refresh()
-
-    def refresh(self) -> None:
-        """Recompute the world frames, sensors and body volume poses from ``q``."""
-        self.frames = forward_kinematics(self.model, self.q, self.base)
-        self.spheres = sensor_spheres(self.model, self.frames)
-        self.volume_pose = volume_poses(self.model, self.frames, self.base)
-        self.version += 1
-
-    def hand_center(self, side: str) -> np.ndarray:
-        return self.frames.pose(self.model.hand_center_joint(side))
-
-    def volumes(self, exclude: str | None = None) -> list[tuple[str, SolidObject]]:
-        """(name, object) of the body volumes, world-posed; ``exclude`` a volume name."""
-        if self._volumes_version != self.version:  # posed lazily: most frames never ask
-            for obj, pose in zip(self._volume_objects, self.volume_pose):
-                obj.pose = pose
-            self._volumes_version = self.version
-        return [(f"{self.name}.{v.name}", o) for v, o in zip(self.model.volumes, self._volume_objects)
-                if v.name != exclude]
-
-    def deepest_in_body(self, spheres: np.ndarray) -> tuple[float, int, int]:
-        """Deepest of ``spheres`` (k, 4) world inside this actor's body volumes:
-        (depth metres, sphere index, volume index); depth 0 and -1s when none is inside."""
-        best = (0.0, -1, -1)
-        R, t = self.volume_pose[:, :3, :3], self.volume_pose[:, :3, 3]
-        centres = np.einsum("vij,vj->vi", R, self._local_centres) + t
-        diff = spheres[None, :, :3] - centres[:, None, :]
-        close = np.sqrt(np.einsum("vki,vki->vk", diff, diff)) - spheres[None, :, 3] < self._local_radii[:, None]
-        for v in np.flatnonzero(close.any(axis=1)):  # one batched cull, then only the volumes near
-            obj, near = self._local_volumes[v], close[v]
-            local = (spheres[near, :3] - t[v]) @ R[v]
-            d = obj.query(local).distance - spheres[near, 3]
-            k = int(np.argmin(d))
-            if -d[k] > best[0]:
-                best = (float(-d[k]), int(np.flatnonzero(near)[k]), v)
-        return best
-
-    def active_flags(self) -> np.ndarray:
-        flags = np.zeros(len(self.model.sensor_names), bool)
-        for hand in self.hands.values():
-            if hand.active is not None and hand.phase in ("holding", "contact"):
-                flags[hand.active] = True
-        return flags
-
-
-# -- body parts as graspable objects ---------------------------------------------------------
-
-
-def palm_frustum_params(model: ActorModel, side: str) -> tuple[dict, np.ndarray]:
-    """A frustum enclosing one palm (the handshake's grasped volume): params, and its pose
-    in the palm volume's frame. Its axis runs across the palm (along the hand's breadth,
-    toward the thumb), so a hand wrapping it curls its fingers around the palm's length
-    and thickness, as in a handshake; its radii enclose the palm box's cross-section."""
-    palm = next(v for v in model.volumes if v.name == PREFIX[side] + "palm")
-    b, t, length = palm.params["extents"]
-    half_diagonal = math.hypot(t / 2, length / 2)
-    params = {"bottom_radius": PALM_FRUSTUM_RADII[0] * half_diagonal,
-              "top_radius": PALM_FRUSTUM_RADII[1] * half_diagonal, "height": float(b)}
-    local = np.eye(4)
-    local[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]  # frustum Z -> palm X
-    return params, local
-
-
-def head_mesh(radius: float):
-    """A triangle mesh of a head: an icosphere whose inscribed sphere is ``radius``, so a
-    sensor outside the mesh is outside the head's sphere volume too."""
-    import trimesh
-
-    mesh = trimesh.creation.icosphere(subdivisions=HEAD_SUBDIVISIONS, radius=1.0)
-    inner = float(np.min(np.abs(np.einsum("ij,ij->i", mesh.face_normals, mesh.triangles_center))))
-    mesh.vertices = mesh.vertices * (radius / inner)
-    return mesh
-
-
-@dataclass
-class BodyPart:
-    """Another actor's body part grasped as an object; its pose follows the owner."""
-
-    owner: str
-    volume: int  # index into model.volumes
-    local: np.ndarray  # (4, 4) object frame in the volume's frame
-    obj: SolidObject
-    version: int = -1  # the owner's posture version the pose was taken at
 
 
 # -- jobs: the multi-step actions -------------------------------------------------------------
@@ -427,8 +229,9 @@ class Scene:
             q_goal = a.q.copy()
             q_goal[hand_dofs] = goal
             q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
-            self._blocked_fingers(a, side, q_goal)
-            touching = self._touching(a, side)
+            obstacles, _, spheres, _ = self._near_hands(a, (side,), *self._world_for(a, (side,), ""))
+            live.blocked_fingers(a, side, q_goal, obstacles, spheres)
+            touching = live.touching(a, side, obstacles, spheres)
             hand.active = touching
             hand.phase = "contact" if touching.size else "approach"
         self._follow()
@@ -756,8 +559,6 @@ class Scene:
 
     def _pre_targets(self, a: Actor, frames, strategy: str) -> dict | None:
         """Arm postures at the pre-grasp poses (None if any is out of reach: reach directly)."""
-        from server.grasp_frame import hand_shape
-
         out = {}
         for f in frames:
             back = hand_shape(a.model, f.side, strategy).back
@@ -785,8 +586,6 @@ class Scene:
 
     def _check_clear(self, a: Actor, frames, strategy: str, holders) -> None:
         """Refuse frames whose open hand would land on a hand already holding the object."""
-        from server.grasp_frame import hand_shape
-
         for f in frames:
             shape = hand_shape(a.model, f.side, strategy)
             pts = f.pose[:3, :3] @ shape.centres.T + f.pose[:3, 3:4]
@@ -1125,8 +924,6 @@ class Scene:
             v = other.model.volumes[vi]
             local = np.eye(4)
             if part == "head":
-                from server.objects import MeshObject
-
                 obj = MeshObject(head_mesh(v.params["radius"]))
             else:
                 obj = make_object(v.shape, v.params)
@@ -1183,83 +980,6 @@ class Scene:
                 self._changed = True
 
     # -- live hands ------------------------------------------------------------------------------
-
-    def _obstacles_for_live(self, a: Actor, side: str):
-        obstacles, names, spheres, _ = self._near_hands(a, (side,), *self._world_for(a, (side,), ""))
-        return obstacles, spheres
-
-    def _blocked_fingers(self, a: Actor, side: str, q_goal: np.ndarray) -> None:
-        """Move each finger of ``side`` from ``a.q`` toward ``q_goal`` as far as no sensor of
-        that finger goes into anything (bisection over the fraction of the move)."""
-        from server.sensors import hand_kinematics, hand_sensor_centres
-
-        hk = hand_kinematics(a.model, side)
-        obstacles, spheres = self._obstacles_for_live(a, side)
-        wrist_R = a.frames.rotations[hk.wrist]
-        wrist_p = a.frames.positions[hk.wrist]
-        names = [a.model.sensor_names[i] for i in hk.sensors]
-        prefix = PREFIX[side]
-        q0 = a.q.copy()
-        q = q0.copy()
-        for finger in ("thumb",) + FINGER_NAMES + ("palm",):
-            if finger == "palm":
-                dofs = [a.model.dof(prefix + "metacarpus")]
-                own = np.array([i for i, n in enumerate(names) if not any(
-                    n.startswith(prefix + f + "_") for f in ("thumb",) + FINGER_NAMES)])
-            else:
-                dofs = [a.model.dof(prefix + d) for d in HAND_DOFS if d.startswith(finger + "_")]
-                own = np.array([i for i, n in enumerate(names) if n.startswith(f"{prefix}{finger}_")])
-            dofs = np.array(dofs)
-            if np.allclose(q0[dofs], q_goal[dofs]):
-                continue
-            fractions = np.linspace(0.0, 1.0, 9)
-            lo, hi = 0.0, 1.0
-
-            def free(fr: np.ndarray) -> np.ndarray:
-                trial = np.repeat(q[None], len(fr), axis=0)
-                trial[:, dofs] = q0[dofs] + fr[:, None] * (q_goal[dofs] - q0[dofs])
-                c = hand_sensor_centres(hk, trial, wrist_R, wrist_p)[:, own]
-                r = hk.sensor_radius[own]
-                ok = np.ones(len(fr), bool)
-                flat = c.reshape(-1, 3)
-                for o in obstacles:
-                    d = o.query(flat).distance.reshape(len(fr), -1) - r
-                    ok &= np.all(d >= -1e-4, axis=1)
-                if len(spheres):
-                    d = np.linalg.norm(c[:, :, None, :] - spheres[None, None, :, :3], axis=-1) - r[None, :, None] \
-                        - spheres[None, None, :, 3]
-                    ok &= np.all(d >= -1e-4, axis=(1, 2))
-                return ok
-
-            ok = free(fractions)
-            if ok.all():
-                q[dofs] = q_goal[dofs]
-                continue
-            k = int(np.argmin(ok))  # first blocked fraction
-            lo, hi = fractions[k - 1] if k > 0 else 0.0, fractions[k]
-            if k == 0:  # already inside at the start: do not move this finger
-                continue
-            sub = lo + (hi - lo) * np.linspace(0.0, 1.0, 9)
-            ok2 = free(sub)
-            best = sub[int(np.flatnonzero(ok2)[-1])] if ok2.any() else lo
-            q[dofs] = q0[dofs] + best * (q_goal[dofs] - q0[dofs])
-        a.q = q
-        a.refresh()
-
-    def _touching(self, a: Actor, side: str) -> np.ndarray:
-        """Sensor indices of ``side`` (hand center excluded) within touch distance of anything."""
-        from server.sensors import TOUCH_DISTANCE
-
-        obstacles, spheres = self._obstacles_for_live(a, side)
-        idx = np.array([i for i in a.model.side_sensors(side) if a.contact_mask[i]])
-        s = a.spheres[idx]
-        gap = np.full(len(idx), np.inf)
-        for o in obstacles:
-            gap = np.minimum(gap, o.query(s[:, :3]).distance - s[:, 3])
-        if len(spheres):
-            d = np.linalg.norm(s[:, None, :3] - spheres[None, :, :3], axis=-1) - s[:, None, 3] - spheres[None, :, 3]
-            gap = np.minimum(gap, d.min(axis=1))
-        return idx[gap <= TOUCH_DISTANCE]
 
     # -- helpers -----------------------------------------------------------------------------
 

@@ -1,0 +1,60 @@
+"""The scene: actors, objects, who holds what, and a timeline per hand (docs/scenes.md).
+
+Pure: no sockets and no clock. Time only moves in :meth:`Scene.step` (``dt`` seconds
+of simulated time); commands come in through :meth:`Scene.apply` as the typed values
+of :mod:`server.command_schema`; snapshots come out as :mod:`protocol` messages, so the
+server and the scenario runner publish or record them unchanged.
+
+Per hand: ``idle → reaching → closing → holding → releasing → idle``.
+
+* reaching: the arm follows a :class:`~server.motion.JointTrajectory` from its posture
+  at the command to the IK posture of the grasp frame while the fingers open to the
+  strategy's preshape;
+* closing: when the reach ends, the multi-sensor closing (:func:`server.sensors.close_hands`)
+  runs once against the world as it is then (objects, other actors' bodies as
+  obstacles, other actors' sensors as static spheres); the fingers then move from the
+  preshape to that closed posture over :data:`CLOSE_TIME`;
+* holding: the object's pose relative to the hand-center frame is stored; each step the
+  object is put back at ``hand_center @ relative`` of its *primary* holder, the hand
+  that has held it longest (the first in ``held_by``);
+* releasing: the object stays where it is (it stops following at once), the fingers
+  open in the first 40 % of the release time and the arm goes back to where it was
+  before the grasp in the rest.
+
+Frames: world metres, Z up; an actor's base is ``Rz(yaw)`` at its ``position``.
+Postures are degrees in ``model.dof_names`` order.
+"""
+
+from __future__ import annotations
+
+from server.scene.actors import (
+    EXCLUDED_SENSOR,
+    PHASES,
+    Actor,
+    BodyPart,
+    HandTimeline,
+    SceneError,
+    SceneEvent,
+    base_pose,
+    head_mesh,
+    palm_frustum_params,
+)
+from server.scene.core import (
+    APPROACH_DISTANCE,
+    APPROACH_FRACTION,
+    CLOSE_TIME,
+    GIVE_SHARE_TIME,
+    HANDSHAKE_PALM,
+    HANDSHAKE_POSITION_PER_H,
+    QUALITY_EDGES,
+    RELEASE_OPEN_FRACTION,
+    Scene,
+)
+from server.model import PREFIX
+
+__all__ = [
+    "APPROACH_DISTANCE", "APPROACH_FRACTION", "CLOSE_TIME", "EXCLUDED_SENSOR", "GIVE_SHARE_TIME",
+    "HANDSHAKE_PALM", "HANDSHAKE_POSITION_PER_H", "PHASES", "PREFIX", "QUALITY_EDGES", "RELEASE_OPEN_FRACTION",
+    "Actor", "BodyPart", "HandTimeline", "Scene", "SceneError", "SceneEvent", "base_pose", "head_mesh",
+    "palm_frustum_params",
+]

@@ -1,0 +1,194 @@
+"""Actors in a scene: base pose, posture, hand timelines, body volumes and body parts
+grasped as objects (docs/scenes.md). World frame metres, Z up; postures in degrees."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import protocol
+from server.errors import ServerError
+from server.grasp_frame import FrameSearch
+from server.ik import ArmIK
+from server.kinematics import forward_kinematics, sensor_spheres, volume_poses
+from server.model import PREFIX, SIDES, ActorModel
+from server.motion import JointTrajectory
+from server.objects import SolidObject, make_object
+
+#: Palm-as-frustum radii over the half diagonal of the palm's length x thickness section:
+#: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
+PALM_FRUSTUM_RADII = (1.06, 1.02)
+#: Icosphere subdivisions of a head grasped as a mesh.
+HEAD_SUBDIVISIONS = 2
+
+PHASES = ("idle", "reaching", "closing", "holding", "releasing", "offering", "approach", "contact")
+EXCLUDED_SENSOR = "hand_center"  # the approach sensor: no part of closing, not a contact sensor
+
+
+class SceneError(ServerError):
+    """A command the scene cannot carry out. ``code``: ``unknown_actor``,
+    ``unknown_object``, ``unreachable``, ``busy`` or ``bad_request``."""
+
+    def __init__(self, code: str, message: str):
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+    def to_error(self) -> dict[str, str]:
+        return {"code": self.code, "message": self.message}
+
+
+@dataclass(frozen=True)
+class SceneEvent:
+    """Something that happened at scene time ``time`` (seconds)."""
+
+    time: float
+    kind: str
+    details: dict
+
+
+def base_pose(position, yaw_deg: float) -> np.ndarray:
+    """(4, 4) world pose of an actor's body frame: rotation about +Z by yaw, at position."""
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    pose = np.eye(4)
+    pose[:2, :2] = [[c, -s], [s, c]]
+    pose[:3, 3] = position
+    return pose
+
+
+# -- actors -------------------------------------------------------------------------------
+
+
+@dataclass
+class HandTimeline:
+    """One hand's state. ``motion`` drives ``motion_dofs`` until it is done."""
+
+    side: str
+    phase: str = "idle"
+    object: str | None = None
+    strategy: str | None = None
+    motion: JointTrajectory | None = None
+    motion_dofs: np.ndarray | None = None
+    relative: np.ndarray | None = None  # (4, 4) object in the hand-center frame
+    part: Any = None
+    grasp_id: int | None = None
+    active: np.ndarray | None = None  # sensor indices touching (model order)
+    home: np.ndarray | None = None  # (11,) arm degrees before the grasp
+    pre: np.ndarray | None = None  # (11,) arm degrees at the pre-grasp pose (retreat path)
+    reserved: bool = False  # a job will use this hand later (handshake)
+
+    def busy(self) -> bool:
+        return self.reserved or self.phase not in ("idle", "holding", "approach", "contact")
+
+    def state(self) -> protocol.HandState:
+        return protocol.HandState(self.phase, self.object, self.strategy)
+
+
+class Actor:
+    """An actor in the scene: model, base pose, posture and two hand timelines."""
+
+    def __init__(self, name: str, model: ActorModel, base: np.ndarray):
+        self.name = name
+        self.model = model
+        self.base = base
+        self.q = model.rest_posture()
+        self.hands = {side: HandTimeline(side) for side in SIDES}
+        self.search = FrameSearch(model, base)
+        self.ik = {side: ArmIK(model, side) for side in SIDES}
+        self.seq = 0
+        self.contact_mask = np.array([not n.endswith(EXCLUDED_SENSOR) for n in model.sensor_names])
+        self._volume_objects = [make_object(v.shape, v.params) for v in model.volumes]
+        # the same volumes at the identity pose, queried with points moved into each
+        # volume's frame: distances are invariant under rigid motion, and no pose is set
+        self._local_volumes = [make_object(v.shape, v.params) for v in model.volumes]
+        self._local_centres = np.array([o.center for o in self._local_volumes])
+        self._local_radii = np.array([o.bounding_radius for o in self._local_volumes])
+        self.version = 0  # +1 at every posture change
+        self._volumes_version = -1
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Recompute the world frames, sensors and body volume poses from ``q``."""
+        self.frames = forward_kinematics(self.model, self.q, self.base)
+        self.spheres = sensor_spheres(self.model, self.frames)
+        self.volume_pose = volume_poses(self.model, self.frames, self.base)
+        self.version += 1
+
+    def hand_center(self, side: str) -> np.ndarray:
+        return self.frames.pose(self.model.hand_center_joint(side))
+
+    def volumes(self, exclude: str | None = None) -> list[tuple[str, SolidObject]]:
+        """(name, object) of the body volumes, world-posed; ``exclude`` a volume name."""
+        if self._volumes_version != self.version:  # posed lazily: most frames never ask
+            for obj, pose in zip(self._volume_objects, self.volume_pose):
+                obj.pose = pose
+            self._volumes_version = self.version
+        return [(f"{self.name}.{v.name}", o) for v, o in zip(self.model.volumes, self._volume_objects)
+                if v.name != exclude]
+
+    def deepest_in_body(self, spheres: np.ndarray) -> tuple[float, int, int]:
+        """Deepest of ``spheres`` (k, 4) world inside this actor's body volumes:
+        (depth metres, sphere index, volume index); depth 0 and -1s when none is inside."""
+        best = (0.0, -1, -1)
+        R, t = self.volume_pose[:, :3, :3], self.volume_pose[:, :3, 3]
+        centres = np.einsum("vij,vj->vi", R, self._local_centres) + t
+        diff = spheres[None, :, :3] - centres[:, None, :]
+        close = np.sqrt(np.einsum("vki,vki->vk", diff, diff)) - spheres[None, :, 3] < self._local_radii[:, None]
+        for v in np.flatnonzero(close.any(axis=1)):  # one batched cull, then only the volumes near
+            obj, near = self._local_volumes[v], close[v]
+            local = (spheres[near, :3] - t[v]) @ R[v]
+            d = obj.query(local).distance - spheres[near, 3]
+            k = int(np.argmin(d))
+            if -d[k] > best[0]:
+                best = (float(-d[k]), int(np.flatnonzero(near)[k]), v)
+        return best
+
+    def active_flags(self) -> np.ndarray:
+        flags = np.zeros(len(self.model.sensor_names), bool)
+        for hand in self.hands.values():
+            if hand.active is not None and hand.phase in ("holding", "contact"):
+                flags[hand.active] = True
+        return flags
+
+
+# -- body parts as graspable objects ---------------------------------------------------------
+
+
+def palm_frustum_params(model: ActorModel, side: str) -> tuple[dict, np.ndarray]:
+    """A frustum enclosing one palm (the handshake's grasped volume): params, and its pose
+    in the palm volume's frame. Its axis runs across the palm (along the hand's breadth,
+    toward the thumb), so a hand wrapping it curls its fingers around the palm's length
+    and thickness, as in a handshake; its radii enclose the palm box's cross-section."""
+    palm = next(v for v in model.volumes if v.name == PREFIX[side] + "palm")
+    b, t, length = palm.params["extents"]
+    half_diagonal = math.hypot(t / 2, length / 2)
+    params = {"bottom_radius": PALM_FRUSTUM_RADII[0] * half_diagonal,
+              "top_radius": PALM_FRUSTUM_RADII[1] * half_diagonal, "height": float(b)}
+    local = np.eye(4)
+    local[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]  # frustum Z -> palm X
+    return params, local
+
+
+def head_mesh(radius: float):
+    """A triangle mesh of a head: an icosphere whose inscribed sphere is ``radius``, so a
+    sensor outside the mesh is outside the head's sphere volume too."""
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=HEAD_SUBDIVISIONS, radius=1.0)
+    inner = float(np.min(np.abs(np.einsum("ij,ij->i", mesh.face_normals, mesh.triangles_center))))
+    mesh.vertices = mesh.vertices * (radius / inner)
+    return mesh
+
+
+@dataclass
+class BodyPart:
+    """Another actor's body part grasped as an object; its pose follows the owner."""
+
+    owner: str
+    volume: int  # index into model.volumes
+    local: np.ndarray  # (4, 4) object frame in the volume's frame
+    obj: SolidObject
+    version: int = -1  # the owner's posture version the pose was taken at
