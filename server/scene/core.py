@@ -1007,9 +1007,20 @@ class Scene:
         return actor in str(getattr(job, "details", ""))
 
     def _event(self, kind: str, details: dict) -> None:
-        details = {k: v for k, v in details.items() if v is not None}
+        details = {k: _plain_value(v) for k, v in details.items() if v is not None}
         self.events.append(SceneEvent(self.time, kind, details))
         self._pending.append(protocol.Event(kind, self.t_ns(), details))
+
+
+def _plain_value(value: Any) -> Any:
+    """Event detail values as plain Python (str subclasses, tuples, numpy scalars)."""
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return [_plain_value(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _plain(value: Any) -> Any:

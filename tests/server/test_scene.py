@@ -233,3 +233,38 @@ def test_events_and_snapshots_are_protocol_messages(scene):
     assert p2.seq == p1.seq + 1
     assert p1.joints.shape == (len(scene.actors["alice"].model.joint_names), 3)
     assert events[1].t_ns == round(scene.events[1].time * 1e9)
+
+
+def test_random_command_sequences_only_raise_scene_errors():
+    """Commands in any order, at any moment of the timelines: the scene either does them or
+    raises SceneError, and its invariants hold (holders are hands that hold)."""
+    rng = np.random.default_rng(7)
+    s = Scene(quality=False)
+    s.apply(P("add_actor", name="alice"))
+    s.apply(P("add_actor", name="bob", position=[0.9, 0, 0], yaw=180))
+    s.apply(P("add_object", name="bottle", shape="frustum",
+              params={"bottom_radius": 0.045, "top_radius": 0.02, "height": 0.32}, position=[0.42, 0, 1.1]))
+    s.apply(P("add_object", name="box", shape="cube", params={"size": 0.3}, position=[0.45, 0.5, 1.0]))
+    actors, things = ["alice", "bob", "carol"], ["bottle", "box", "bob.head", "alice.r_forearm", "ghost"]
+    codes = set()
+    for _ in range(40):
+        a, b = (str(x) for x in rng.choice(actors, 2, replace=False))
+        thing = str(rng.choice(things))
+        command = [
+            P("grasp", actor=a, object=thing, hands=str(rng.choice(["auto", "left", "right", "both"])), duration=0.3),
+            P("release", actor=a, duration=0.2),
+            P("give", **{"from": a, "to": b, "object": thing, "duration": 0.3}),
+            P("handshake", actors=[a, b], duration=0.3),
+            P("move_object", name=thing, position=[0.42, 0, 1.1]),
+        ][int(rng.integers(5))]
+        try:
+            s.apply(command)
+        except SceneError as exc:
+            codes.add(exc.code)
+        for _ in range(int(rng.integers(1, 12))):
+            s.step(1 / 20)
+        for obj in s.object_names():
+            for actor, side in s.holders(obj):
+                hand = s.actors[actor].hands[side]
+                assert hand.phase == "holding" and hand.object == obj
+    assert {"unknown_actor", "unknown_object", "busy"} <= codes
