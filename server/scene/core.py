@@ -1,29 +1,5 @@
-"""The scene: actors, objects, who holds what, and a timeline per hand (docs/scenes.md).
-
-Pure: no sockets and no clock. Time only moves in :meth:`Scene.step` (``dt`` seconds
-of simulated time); commands come in through :meth:`Scene.apply` as the typed values
-of :mod:`server.command_schema`; snapshots come out as :mod:`protocol` messages, so the
-server and the scenario runner publish or record them unchanged.
-
-Per hand: ``idle → reaching → closing → holding → releasing → idle``.
-
-* reaching: the arm follows a :class:`~server.motion.JointTrajectory` from its posture
-  at the command to the IK posture of the grasp frame while the fingers open to the
-  strategy's preshape;
-* closing: when the reach ends, the multi-sensor closing (:func:`server.sensors.close_hands`)
-  runs once against the world as it is then (objects, other actors' bodies as
-  obstacles, other actors' sensors as static spheres); the fingers then move from the
-  preshape to that closed posture over :data:`CLOSE_TIME`;
-* holding: the object's pose relative to the hand-center frame is stored; each step the
-  object is put back at ``hand_center @ relative`` of its *primary* holder, the hand
-  that has held it longest (the first in ``held_by``);
-* releasing: the object stays where it is (it stops following at once), the fingers
-  open in the first 40 % of the release time and the arm goes back to where it was
-  before the grasp in the rest.
-
-Frames: world metres, Z up; an actor's base is ``Rz(yaw)`` at its ``position``.
-Postures are degrees in ``model.dof_names`` order.
-"""
+"""The :class:`Scene`: commands, per-hand timelines, multi-actor actions, snapshots
+(docs/scenes.md). Pure: time passes only in :meth:`Scene.step`."""
 
 from __future__ import annotations
 
@@ -38,13 +14,13 @@ import protocol
 from server import command_schema as cs
 from server.errors import ServerError
 from server.grasp_decision import HandMeasures, decide
-from server.grasp_frame import FrameSearch, GraspFrame
+from server.grasp_frame import GraspFrame, hand_shape
 from server.grasp_quality import grasp_quality
-from server.ik import ArmIK
-from server.kinematics import forward_kinematics, sensor_spheres, volume_poses
-from server.model import ActorModel, FINGER_NAMES, HAND_DOFS, PREFIX, SIDES, build_model
+from server.model import HAND_DOFS, PREFIX, SIDES, ActorModel, build_model
 from server.motion import JointTrajectory
-from server.objects import SolidObject, make_object
+from server.objects import MeshObject, SolidObject, make_object
+from server.scene import live
+from server.scene.actors import Actor, BodyPart, SceneError, SceneEvent, base_pose, head_mesh, palm_frustum_params
 from server.sensors import ClosingHand, close_hands
 from server.strategies import STRATEGIES as _STRATEGIES, get_strategy, preshape
 
@@ -65,157 +41,17 @@ MU = 0.5
 #: the 6-D hull of a two-hand wrap (40 contacts) near 0.1 s instead of 0.5 s; epsilon
 #: comes out ~10 % lower (an inner approximation of the cone).
 QUALITY_EDGES = 4
+#: Seconds both actors hold the object during a give before the giver lets go.
+GIVE_SHARE_TIME = 0.3
 #: The offered hand of a handshake, in the offering actor's body frame, per metre of
 #: height (right hand; the left mirrors y): in front of the navel, near the midline.
-HANDSHAKE_POSITION_PER_H = (0.235, -0.045, 0.57)
-#: Palm-as-frustum radii over the palm's half cross-section diagonal (wrist, fingers):
-#: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
-PALM_FRUSTUM_RADII = (1.12, 1.04)
-#: Icosphere subdivisions of a head grasped as a mesh.
-HEAD_SUBDIVISIONS = 2
-
-PHASES = ("idle", "reaching", "closing", "holding", "releasing", "offering", "approach", "contact")
-EXCLUDED_SENSOR = "hand_center"  # the approach sensor: no part of closing, not a contact sensor
-
-
-class SceneError(ServerError):
-    """A command the scene cannot carry out. ``code``: ``unknown_actor``,
-    ``unknown_object``, ``unreachable``, ``busy`` or ``bad_request``."""
-
-    def __init__(self, code: str, message: str):
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-    def to_error(self) -> dict[str, str]:
-        return {"code": self.code, "message": self.message}
-
-
-@dataclass(frozen=True)
-class SceneEvent:
-    """Something that happened at scene time ``time`` (seconds)."""
-
-    time: float
-    kind: str
-    details: dict
-
-
-def base_pose(position, yaw_deg: float) -> np.ndarray:
-    """(4, 4) world pose of an actor's body frame: rotation about +Z by yaw, at position."""
-    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    pose = np.eye(4)
-    pose[:2, :2] = [[c, -s], [s, c]]
-    pose[:3, 3] = position
-    return pose
-
-
-# -- actors -------------------------------------------------------------------------------
-
-
-@dataclass
-class HandTimeline:
-    """One hand's state. ``motion`` drives ``motion_dofs`` until it is done."""
-
-    side: str
-    phase: str = "idle"
-    object: str | None = None
-    strategy: str | None = None
-    motion: JointTrajectory | None = None
-    motion_dofs: np.ndarray | None = None
-    relative: np.ndarray | None = None  # (4, 4) object in the hand-center frame
-    part: Any = None
-    grasp_id: int | None = None
-    active: np.ndarray | None = None  # sensor indices touching (model order)
-    home: np.ndarray | None = None  # (11,) arm degrees before the grasp
-    pre: np.ndarray | None = None  # (11,) arm degrees at the pre-grasp pose (retreat path)
-    reserved: bool = False  # a job will use this hand later (handshake)
-
-    def busy(self) -> bool:
-        return self.reserved or self.phase not in ("idle", "holding", "approach", "contact")
-
-    def state(self) -> protocol.HandState:
-        return protocol.HandState(self.phase, self.object, self.strategy)
-
-
-class Actor:
-    """An actor in the scene: model, base pose, posture and two hand timelines."""
-
-    def __init__(self, name: str, model: ActorModel, base: np.ndarray):
-        self.name = name
-        self.model = model
-        self.base = base
-        self.q = model.rest_posture()
-        self.hands = {side: HandTimeline(side) for side in SIDES}
-        self.search = FrameSearch(model, base)
-        self.ik = {side: ArmIK(model, side) for side in SIDES}
-        self.seq = 0
-        self.contact_mask = np.array([not n.endswith(EXCLUDED_SENSOR) for n in model.sensor_names])
-        self._volume_objects = [make_object(v.shape, v.params) for v in model.volumes]
-        self.version = 0  # +1 at every posture change
-        self._volumes_version = -1
-        self.refresh()
-
-    def refresh(self) -> None:
-        """Recompute the world frames, sensors and body volume poses from ``q``."""
-        self.frames = forward_kinematics(self.model, self.q, self.base)
-        self.spheres = sensor_spheres(self.model, self.frames)
-        self.volume_pose = volume_poses(self.model, self.frames, self.base)
-        self.version += 1
-
-    def hand_center(self, side: str) -> np.ndarray:
-        return self.frames.pose(self.model.hand_center_joint(side))
-
-    def volumes(self, exclude: str | None = None) -> list[tuple[str, SolidObject]]:
-        """(name, object) of the body volumes, world-posed; ``exclude`` a volume name."""
-        if self._volumes_version != self.version:  # posed lazily: most frames never ask
-            for obj, pose in zip(self._volume_objects, self.volume_pose):
-                obj.pose = pose
-            self._volumes_version = self.version
-        return [(f"{self.name}.{v.name}", o) for v, o in zip(self.model.volumes, self._volume_objects)
-                if v.name != exclude]
-
-    def active_flags(self) -> np.ndarray:
-        flags = np.zeros(len(self.model.sensor_names), bool)
-        for hand in self.hands.values():
-            if hand.active is not None and hand.phase in ("holding", "contact"):
-                flags[hand.active] = True
-        return flags
-
-
-# -- body parts as graspable objects ---------------------------------------------------------
-
-
-def palm_frustum_params(model: ActorModel, side: str) -> tuple[dict, np.ndarray]:
-    """A frustum enclosing one palm (the handshake's grasped volume): params, and its pose
-    in the palm volume's frame (its axis along the palm's length)."""
-    palm = next(v for v in model.volumes if v.name == PREFIX[side] + "palm")
-    b, t, length = palm.params["extents"]
-    half_diagonal = math.hypot(b / 2, t / 2)
-    # the palm box's local +Z points from the fingers to the wrist (body up at rest)
-    params = {"bottom_radius": PALM_FRUSTUM_RADII[1] * half_diagonal,
-              "top_radius": PALM_FRUSTUM_RADII[0] * half_diagonal, "height": float(length)}
-    return params, np.eye(4)
-
-
-def head_mesh(radius: float):
-    """A triangle mesh of a head: an icosphere whose inscribed sphere is ``radius``, so a
-    sensor outside the mesh is outside the head's sphere volume too."""
-    import trimesh
-
-    mesh = trimesh.creation.icosphere(subdivisions=HEAD_SUBDIVISIONS, radius=1.0)
-    inner = float(np.min(np.abs(np.einsum("ij,ij->i", mesh.face_normals, mesh.triangles_center))))
-    mesh.vertices = mesh.vertices * (radius / inner)
-    return mesh
-
-
-@dataclass
-class BodyPart:
-    """Another actor's body part grasped as an object; its pose follows the owner."""
-
-    owner: str
-    volume: int  # index into model.volumes
-    local: np.ndarray  # (4, 4) object frame in the volume's frame
-    obj: SolidObject
+HANDSHAKE_POSITION_PER_H = (0.24, -0.03, 0.60)
+#: The offered palm's normal in the body frame (right hand; the left mirrors y).
+HANDSHAKE_PALM = (0.0, 1.0, 0.0)
+#: Obstacles farther than this many hand lengths from a closing hand's center are left out.
+REACH_PER_L = 1.2
+#: ... and farther than the open hand's own extent plus this many hand lengths.
+REACH_MARGIN_PER_L = 0.25
 
 
 # -- jobs: the multi-step actions -------------------------------------------------------------
@@ -254,6 +90,13 @@ class _ReleaseJob:
     stage: str = "opening"
     on_done: Callable | None = None
     reason: str = "release"
+
+
+@dataclass
+class _TimerJob:
+    at: float
+    fn: Callable
+    stage: str = "waiting"
 
 
 @dataclass
@@ -312,7 +155,13 @@ class Scene:
         }.get(type(command))
         if handler is None:
             raise SceneError("bad_request", f"{command.cmd}: not a scene command")
-        return handler(command)
+        parts = set(self.body_parts)
+        try:
+            return handler(command)
+        except SceneError:
+            for name in set(self.body_parts) - parts:  # body parts looked up for nothing
+                del self.body_parts[name]
+            raise
 
     def step(self, dt: float) -> None:
         """Advance the scene by ``dt`` seconds (> 0): motions, transitions, held objects."""
@@ -332,6 +181,8 @@ class Scene:
         for job in list(self._jobs):
             self._advance(job, t)
         self._jobs = [j for j in self._jobs if j.stage not in ("done", "failed")]
+        if all(isinstance(j, _SequenceJob) for j in self._jobs):  # nothing left to drive them
+            self._jobs = []
 
     def drive_hand(self, actor: str, side: str, hand_center_world: np.ndarray,
                    flexion: dict[str, float] | np.ndarray | None = None) -> dict:
@@ -378,8 +229,9 @@ class Scene:
             q_goal = a.q.copy()
             q_goal[hand_dofs] = goal
             q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
-            self._blocked_fingers(a, side, q_goal)
-            touching = self._touching(a, side)
+            obstacles, _, spheres, _ = self._near_hands(a, (side,), *self._world_for(a, (side,), ""))
+            live.blocked_fingers(a, side, q_goal, obstacles, spheres)
+            touching = live.touching(a, side, obstacles, spheres)
             hand.active = touching
             hand.phase = "contact" if touching.size else "approach"
         self._follow()
@@ -389,7 +241,8 @@ class Scene:
 
     def idle(self) -> bool:
         """True when no action is running (every hand idle, holding or live)."""
-        return not self._jobs and not any(h.busy() for a in self.actors.values() for h in a.hands.values())
+        running = [j for j in self._jobs if not isinstance(j, _SequenceJob)]
+        return not running and not any(h.busy() for a in self.actors.values() for h in a.hands.values())
 
     def actor_names(self) -> list[str]:
         return list(self.actors)
@@ -458,12 +311,19 @@ class Scene:
             things = [(n, self.get_object(n)) for n in names if not self._owned_by(n, a.name)]
             for other in self.actors.values():
                 if other is not a:
-                    things += other.volumes()
+                    depth, k, v = other.deepest_in_body(spheres)
+                    if depth > deepest:
+                        deepest = depth
+                        where = f"{a.name}/{a.model.sensor_names[idx[k]]} in {other.name}.{other.model.volumes[v].name}"
             for name, obj in things:
-                d = obj.query(spheres[:, :3]).distance - spheres[:, 3]
+                # only sensors inside the thing's bounding ball can be inside the thing
+                near = np.linalg.norm(spheres[:, :3] - obj.center, axis=1) - spheres[:, 3] < obj.bounding_radius
+                if not near.any():
+                    continue
+                d = obj.query(spheres[near, :3]).distance - spheres[near, 3]
                 k = int(np.argmin(d))
                 if -d[k] > deepest:
-                    deepest, where = float(-d[k]), f"{a.name}/{a.model.sensor_names[idx[k]]} in {name}"
+                    deepest, where = float(-d[k]), f"{a.name}/{a.model.sensor_names[idx[near][k]]} in {name}"
         return deepest, where
 
     # -- commands ----------------------------------------------------------------------------
@@ -536,7 +396,7 @@ class Scene:
     def _release(self, c: cs.Release) -> dict:
         a = self._actor(c.actor)
         if c.object is not None:
-            self._resolve_target(c.object, a, create=False)
+            self._resolve_target(c.object, a)
         sides = self._holding_sides(a, c.object, c.hands)
         job = self._start_release(a, sides, c.duration, c.profile, c.n)
         return {"actor": a.name, "hands": list(job.sides), "objects": sorted({a.hands[s].object or "" for s in sides} - {""})}
@@ -544,7 +404,7 @@ class Scene:
     def _give(self, c: cs.Give) -> dict:
         giver = self._actor(c.from_actor)
         self._actor(c.to_actor)
-        name = self._resolve_target(c.object, self._actor(c.to_actor), create=False)
+        name = self._resolve_target(c.object, self._actor(c.to_actor))
         giver_sides = tuple(s for s, h in giver.hands.items() if h.phase == "holding" and h.object == name)
         if not giver_sides:
             raise SceneError("bad_request", f"give: {c.from_actor} does not hold {name!r}")
@@ -568,7 +428,10 @@ class Scene:
             rel = self._start_release(giver, sides, max(0.5 * c.duration, 0.2), c.profile, c.n)
             rel.on_done = released
 
-        job.on_done = received
+        def shared(grasp_job: _GraspJob) -> None:  # both hold it for a moment, then the giver lets go
+            self._jobs.append(_TimerJob(self.time + GIVE_SHARE_TIME, lambda: received(grasp_job)))
+
+        job.on_done = shared
         self._start_grasp(job)
         self._jobs.append(seq)
         return {**self._grasp_reply(job), "from": c.from_actor, "to": c.to_actor}
@@ -586,7 +449,7 @@ class Scene:
         sign = 1.0 if side == "right" else -1.0
         local = np.eye(4)
         local[:3, 3] = (x * H, sign * y * H, z * H)
-        palm_normal = np.array([0.0, sign, 0.0])  # Z: out of the palm, toward the midline
+        palm_normal = np.array(HANDSHAKE_PALM) * np.array([1.0, sign, 1.0])  # Z: out of the palm
         fingers = np.array([1.0, 0.0, 0.0])
         local[:3, :3] = np.column_stack([fingers, np.cross(palm_normal, fingers), palm_normal])
         ik = offerer.ik[side].solve(local, offerer.q)
@@ -626,7 +489,7 @@ class Scene:
                               c.profile, c.n, stage="approaching")
             close.on_done = lambda _j: setattr(seq, "stage", "done")
             try:
-                self._resolve_target(target, offerer, create=True)
+                self._resolve_target(target, offerer)
             except SceneError:
                 seq.stage = "failed"
                 return
@@ -656,8 +519,8 @@ class Scene:
     def _plan_grasp(self, actor: str, target: str, hands: str, strategy: str, duration: float,
                     profile: str, n: int, start: float) -> _GraspJob:
         a = self._actor(actor)
-        name = self._resolve_target(target, a, create=False)
-        obj = self._target_object(name, a)
+        name = self._resolve_target(target, a)
+        obj = self.get_object(name)
         sides = None if hands == "auto" else (("right", "left") if hands == "both" else (hands,))
         holders = self.held_by.get(name, [])
         part = self._free_part(obj, name, holders, sides)
@@ -696,8 +559,6 @@ class Scene:
 
     def _pre_targets(self, a: Actor, frames, strategy: str) -> dict | None:
         """Arm postures at the pre-grasp poses (None if any is out of reach: reach directly)."""
-        from server.grasp_frame import hand_shape
-
         out = {}
         for f in frames:
             back = hand_shape(a.model, f.side, strategy).back
@@ -725,8 +586,6 @@ class Scene:
 
     def _check_clear(self, a: Actor, frames, strategy: str, holders) -> None:
         """Refuse frames whose open hand would land on a hand already holding the object."""
-        from server.grasp_frame import hand_shape
-
         for f in frames:
             shape = hand_shape(a.model, f.side, strategy)
             pts = f.pose[:3, :3] @ shape.centres.T + f.pose[:3, 3:4]
@@ -794,6 +653,9 @@ class Scene:
             self._advance_grasp(job, t)
         elif isinstance(job, _ReleaseJob):
             self._advance_release(job, t)
+        elif isinstance(job, _TimerJob) and t + 1e-9 >= job.at:
+            job.stage = "done"
+            job.fn()
 
     def _advance_grasp(self, job: _GraspJob, t: float) -> None:
         a = self.actors.get(job.actor)
@@ -822,7 +684,7 @@ class Scene:
         """Run the multi-sensor closing against the world as it is now; start the finger motion."""
         name = job.object
         try:
-            target = self._target_object(name, a)
+            target = self.get_object(name)
         except SceneError:
             self._fail(job, a, f"{name!r} is gone")
             return
@@ -831,7 +693,8 @@ class Scene:
         for side in job.sides:
             q = preshape(a.model, side, st, a.q) if job.decision is not None else a.q.copy()
             specs.append(ClosingHand(a.model, side, st, q, a.base, label=f"{a.name}/{side}"))
-        obstacles, obstacle_names, spheres, sphere_names = self._world_for(a, job.sides, name)
+        obstacles, obstacle_names, spheres, sphere_names = self._near_hands(a, job.sides,
+                                                                            *self._world_for(a, job.sides, name))
         result = close_hands(specs, [target, *obstacles], [name, *obstacle_names], spheres, sphere_names)
         job.closing = result
         for side, hres in zip(job.sides, result.hands):
@@ -846,7 +709,7 @@ class Scene:
     def _hold(self, job: _GraspJob, a: Actor) -> None:
         name = job.object
         try:
-            obj = self._target_object(name, a)
+            obj = self.get_object(name)
         except SceneError:
             self._fail(job, a, f"{name!r} is gone")
             return
@@ -1011,7 +874,26 @@ class Scene:
         spheres = np.concatenate(spheres) if spheres else np.zeros((0, 4))
         return obstacles, names, spheres, sphere_names
 
-    def _resolve_target(self, name: str, grasper: Actor, create: bool = True) -> str:
+    def _near_hands(self, a: Actor, sides, obstacles, names, spheres, sphere_names):
+        """Keep the obstacles and static spheres a closing hand could reach: within
+        :data:`REACH_PER_L` hand lengths of one of the hand centers (a cull; the closing
+        itself tests every sensor against what is kept)."""
+        centres = np.array([a.hand_center(s)[:3, 3] for s in sides])
+        # the hand's own extent now (open), plus a margin for the thumb swinging over
+        own = np.concatenate([a.spheres[a.model.side_sensors(s)] for s in sides])
+        extent = np.max(np.linalg.norm(own[:, None, :3] - centres[None], axis=-1).min(axis=1) + own[:, 3])
+        reach = min(REACH_PER_L * a.model.hand_length, extent + REACH_MARGIN_PER_L * a.model.hand_length)
+        keep = [i for i, o in enumerate(obstacles)
+                if np.min(np.linalg.norm(centres - o.center, axis=1)) < reach + o.bounding_radius]
+        if len(spheres):
+            d = np.min(np.linalg.norm(spheres[:, None, :3] - centres[None], axis=-1), axis=1) - spheres[:, 3]
+            near = np.flatnonzero(d < reach)
+        else:
+            near = np.zeros(0, int)
+        return ([obstacles[i] for i in keep], [names[i] for i in keep], spheres[near],
+                [sphere_names[i] for i in near])
+
+    def _resolve_target(self, name: str, grasper: Actor) -> str:
         """The object name a command refers to (an object, ``actor.part`` or ``actor``)."""
         if name in self.objects or name in self.body_parts:
             return name
@@ -1042,8 +924,6 @@ class Scene:
             v = other.model.volumes[vi]
             local = np.eye(4)
             if part == "head":
-                from server.objects import MeshObject
-
                 obj = MeshObject(head_mesh(v.params["radius"]))
             else:
                 obj = make_object(v.shape, v.params)
@@ -1053,15 +933,14 @@ class Scene:
         self._changed = True
         return name
 
-    def _target_object(self, name: str, grasper: Actor) -> SolidObject:
-        return self.get_object(name)
-
     def _follow(self) -> None:
         """Body parts follow their owners; held objects follow their primary holder."""
         for bp in self.body_parts.values():
             owner = self.actors.get(bp.owner)
-            if owner is not None:
+            if owner is not None and bp.version != owner.version:
                 bp.obj.pose = owner.volume_pose[bp.volume] @ bp.local
+                bp.version = owner.version
+                self._changed = True
         for name, holders in self.held_by.items():
             if not holders or name in self.body_parts:
                 continue
@@ -1102,83 +981,6 @@ class Scene:
 
     # -- live hands ------------------------------------------------------------------------------
 
-    def _obstacles_for_live(self, a: Actor, side: str):
-        obstacles, names, spheres, _ = self._world_for(a, (side,), "")
-        return obstacles, spheres
-
-    def _blocked_fingers(self, a: Actor, side: str, q_goal: np.ndarray) -> None:
-        """Move each finger of ``side`` from ``a.q`` toward ``q_goal`` as far as no sensor of
-        that finger goes into anything (bisection over the fraction of the move)."""
-        from server.sensors import hand_kinematics, hand_sensor_centres
-
-        hk = hand_kinematics(a.model, side)
-        obstacles, spheres = self._obstacles_for_live(a, side)
-        wrist_R = a.frames.rotations[hk.wrist]
-        wrist_p = a.frames.positions[hk.wrist]
-        names = [a.model.sensor_names[i] for i in hk.sensors]
-        prefix = PREFIX[side]
-        q0 = a.q.copy()
-        q = q0.copy()
-        for finger in ("thumb",) + FINGER_NAMES + ("palm",):
-            if finger == "palm":
-                dofs = [a.model.dof(prefix + "metacarpus")]
-                own = np.array([i for i, n in enumerate(names) if not any(
-                    n.startswith(prefix + f + "_") for f in ("thumb",) + FINGER_NAMES)])
-            else:
-                dofs = [a.model.dof(prefix + d) for d in HAND_DOFS if d.startswith(finger + "_")]
-                own = np.array([i for i, n in enumerate(names) if n.startswith(f"{prefix}{finger}_")])
-            dofs = np.array(dofs)
-            if np.allclose(q0[dofs], q_goal[dofs]):
-                continue
-            fractions = np.linspace(0.0, 1.0, 9)
-            lo, hi = 0.0, 1.0
-
-            def free(fr: np.ndarray) -> np.ndarray:
-                trial = np.repeat(q[None], len(fr), axis=0)
-                trial[:, dofs] = q0[dofs] + fr[:, None] * (q_goal[dofs] - q0[dofs])
-                c = hand_sensor_centres(hk, trial, wrist_R, wrist_p)[:, own]
-                r = hk.sensor_radius[own]
-                ok = np.ones(len(fr), bool)
-                flat = c.reshape(-1, 3)
-                for o in obstacles:
-                    d = o.query(flat).distance.reshape(len(fr), -1) - r
-                    ok &= np.all(d >= -1e-4, axis=1)
-                if len(spheres):
-                    d = np.linalg.norm(c[:, :, None, :] - spheres[None, None, :, :3], axis=-1) - r[None, :, None] \
-                        - spheres[None, None, :, 3]
-                    ok &= np.all(d >= -1e-4, axis=(1, 2))
-                return ok
-
-            ok = free(fractions)
-            if ok.all():
-                q[dofs] = q_goal[dofs]
-                continue
-            k = int(np.argmin(ok))  # first blocked fraction
-            lo, hi = fractions[k - 1] if k > 0 else 0.0, fractions[k]
-            if k == 0:  # already inside at the start: do not move this finger
-                continue
-            sub = lo + (hi - lo) * np.linspace(0.0, 1.0, 9)
-            ok2 = free(sub)
-            best = sub[int(np.flatnonzero(ok2)[-1])] if ok2.any() else lo
-            q[dofs] = q0[dofs] + best * (q_goal[dofs] - q0[dofs])
-        a.q = q
-        a.refresh()
-
-    def _touching(self, a: Actor, side: str) -> np.ndarray:
-        """Sensor indices of ``side`` (hand center excluded) within touch distance of anything."""
-        from server.sensors import TOUCH_DISTANCE
-
-        obstacles, spheres = self._obstacles_for_live(a, side)
-        idx = np.array([i for i in a.model.side_sensors(side) if a.contact_mask[i]])
-        s = a.spheres[idx]
-        gap = np.full(len(idx), np.inf)
-        for o in obstacles:
-            gap = np.minimum(gap, o.query(s[:, :3]).distance - s[:, 3])
-        if len(spheres):
-            d = np.linalg.norm(s[:, None, :3] - spheres[None, :, :3], axis=-1) - s[:, None, 3] - spheres[None, :, 3]
-            gap = np.minimum(gap, d.min(axis=1))
-        return idx[gap <= TOUCH_DISTANCE]
-
     # -- helpers -----------------------------------------------------------------------------
 
     def _owned_by(self, name: str, actor: str) -> bool:
@@ -1202,12 +1004,23 @@ class Scene:
     def _job_involves(self, job, actor: str) -> bool:
         if isinstance(job, (_GraspJob, _ReleaseJob)):
             return job.actor == actor or (getattr(job, "object", None) or "").split(".", 1)[0] == actor
-        return actor in str(job.details)
+        return actor in str(getattr(job, "details", ""))
 
     def _event(self, kind: str, details: dict) -> None:
-        details = {k: v for k, v in details.items() if v is not None}
+        details = {k: _plain_value(v) for k, v in details.items() if v is not None}
         self.events.append(SceneEvent(self.time, kind, details))
         self._pending.append(protocol.Event(kind, self.t_ns(), details))
+
+
+def _plain_value(value: Any) -> Any:
+    """Event detail values as plain Python (str subclasses, tuples, numpy scalars)."""
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return [_plain_value(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _plain(value: Any) -> Any:
