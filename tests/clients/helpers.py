@@ -1,0 +1,91 @@
+"""Builders of real protocol messages and recordings for the clients' tests.
+
+Postures come from the real model and forward kinematics (server.kinematics), so the
+exporters are checked against the same geometry a server would publish.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+import protocol
+from clients.recording import RecordingWriter
+from server.kinematics import forward_kinematics, sensor_spheres
+from server.model import build_model
+
+T0_NS = 1_700_000_000_000_000_000
+
+
+def base_pose(position=(0.0, 0.0, 0.0), yaw_deg: float = 0.0) -> np.ndarray:
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    pose = np.eye(4)
+    pose[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    pose[:3, 3] = position
+    return pose
+
+
+def model_message(actor: str, model, base: np.ndarray) -> protocol.Model:
+    return protocol.Model(actor, model.dof_names, model.dof_limits, model.joint_names,
+                          [int(p) for p in model.joint_parent], model.sensor_names,
+                          [int(j) for j in model.sensor_joint], model.height, base)
+
+
+def posture_message(actor: str, model, base: np.ndarray, q: np.ndarray, seq: int, t_ns: int,
+                    active=None, hands=None, source=None) -> protocol.Posture:
+    frames = forward_kinematics(model, q, base)
+    spheres = sensor_spheres(model, frames)
+    if active is None:
+        active = np.zeros(len(spheres), bool)
+    return protocol.Posture(actor, seq, t_ns, q, frames.positions, spheres, active,
+                            hands or {"right": {"phase": "idle"}, "left": {"phase": "idle"}}, source)
+
+
+def motion(model, n_frames: int, seed: int = 0) -> np.ndarray:
+    """(n_frames, n) degrees: every DOF sweeps a smooth curve inside its limits."""
+    rng = np.random.default_rng(seed)
+    lo, hi = model.dof_limits[:, 0], model.dof_limits[:, 1]
+    phase = rng.uniform(0, 2 * np.pi, model.n_dofs)
+    t = np.linspace(0, 1, n_frames)[:, None]
+    # 0.05..0.95 of the range, so the values stay strictly inside the limits
+    return lo + (hi - lo) * (0.5 + 0.45 * np.sin(2 * np.pi * t + phase))
+
+
+def scene_message(t_ns: int, actors, held_by=None) -> protocol.Scene:
+    cup = protocol.SceneObject("cup", "cylinder", {"radius": 0.04, "height": 0.1},
+                               base_pose((0.45, -0.2, 0.9)), held_by)
+    box = protocol.SceneObject("box", "box", {"extents": [0.2, 0.1, 0.05]}, base_pose((0.5, 0.3, 0.8), 30))
+    return protocol.Scene(t_ns, actors, [cup, box])
+
+
+def write_recording(path: Path, actors=(("ann", (0.0, 0.0, 0.0), 0.0, 1.75),), n_frames: int = 30,
+                    rate_hz: float = 30.0, seed: int = 0) -> dict:
+    """A recording of ``actors`` (name, position, yaw, height) moving for ``n_frames``
+    postures each at ``rate_hz``, with a scene, events and model messages.
+    Returns {actor: (model, base, q (n_frames, n), t_ns list)}."""
+    dt = int(1e9 / rate_hz)
+    out = {}
+    with RecordingWriter(path, meta={"source": "test"}) as w:
+        names = [a[0] for a in actors]
+        for k, (name, position, yaw, height) in enumerate(actors):
+            model = build_model(height)
+            base = base_pose(position, yaw)
+            w.write_message(model_message(name, model, base), T0_NS)
+            out[name] = (model, base, motion(model, n_frames, seed + k), [])
+        w.write_message(scene_message(T0_NS, names), T0_NS)
+        for i in range(n_frames):
+            t = T0_NS + i * dt
+            for name, (model, base, q, times) in out.items():
+                active = np.zeros(len(model.sensor_names), bool)
+                active[i % len(active)] = True
+                hands = {"right": {"phase": "reaching" if i < n_frames // 2 else "holding",
+                                   "object": "cup", "strategy": "wrap"},
+                         "left": {"phase": "idle"}}
+                w.write_message(posture_message(name, model, base, q[i], i, t, active, hands), t + 1000)
+                times.append(t)
+            if i == n_frames // 2:
+                w.write_message(protocol.Event("grasped", t, {"actor": names[0], "object": "cup"}), t)
+                w.write_message(scene_message(t, names, held_by=names[0]), t)
+    return out
