@@ -1,0 +1,208 @@
+"""A recording loaded as a timeline: per-actor models and postures, scenes and events,
+and the state of the scene at any instant (for the exporters and the renderer).
+
+Times are ``time.time_ns()`` integers. Postures, scenes and events are placed at their
+own ``t_ns`` (the server's clock when it made them); models carry no time and are
+placed at their receive time. The state at time t holds, for each actor, the latest
+posture at or before t (sample and hold: no interpolation of what the server sent).
+
+Frames: renderers and exporters number frames ``0, 1, ...`` at a fixed rate from the
+first posture to the last; :func:`frame_times` gives their times.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import protocol
+from clients.errors import ExportError
+from clients.recording import read_recording
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Timeline", "Snapshot", "ActorState", "load_timeline", "frame_times", "parse_frames"]
+
+
+@dataclass
+class ActorState:
+    """One actor at one instant: its model and posture (None before its first posture)."""
+
+    name: str
+    model: protocol.Model
+    posture: protocol.Posture | None
+
+
+@dataclass
+class Snapshot:
+    """The scene at ``t_ns``: actors (with a model), the latest scene message (or None)
+    and the events that happened up to then."""
+
+    t_ns: int
+    actors: list[ActorState]
+    scene: protocol.Scene | None
+    events: list[protocol.Event]
+
+
+@dataclass
+class Timeline:
+    """Everything in a recording, sorted by time. ``models[actor]`` and
+    ``postures[actor]`` are lists in time order; ``scenes`` and ``events`` too."""
+
+    models: dict[str, list[tuple[int, protocol.Model]]] = field(default_factory=dict)
+    postures: dict[str, list[protocol.Posture]] = field(default_factory=dict)
+    scenes: list[protocol.Scene] = field(default_factory=list)
+    events: list[protocol.Event] = field(default_factory=list)
+    dropped_bytes: int = 0
+    invalid: int = 0
+
+    @property
+    def actors(self) -> list[str]:
+        """Actors that have a model and at least one posture, in order of appearance."""
+        return [a for a in self.models if self.postures.get(a)]
+
+    def span(self) -> tuple[int, int]:
+        """(first, last) posture time over all actors; ExportError if there is none."""
+        times = [p.t_ns for ps in self.postures.values() for p in ps]
+        if not times:
+            raise ExportError("the recording holds no posture")
+        return min(times), max(times)
+
+    def model_at(self, actor: str, t_ns: int) -> protocol.Model:
+        """The actor's latest model at ``t_ns`` (its first one before that)."""
+        entries = self.models[actor]
+        i = bisect.bisect_right([t for t, _ in entries], t_ns) - 1
+        return entries[max(i, 0)][1]
+
+    def posture_at(self, actor: str, t_ns: int) -> protocol.Posture | None:
+        postures = self.postures.get(actor, [])
+        i = bisect.bisect_right(self._posture_times(actor), t_ns) - 1
+        return postures[i] if i >= 0 else None
+
+    def scene_at(self, t_ns: int) -> protocol.Scene | None:
+        i = bisect.bisect_right([s.t_ns for s in self.scenes], t_ns) - 1
+        return self.scenes[i] if i >= 0 else (self.scenes[0] if self.scenes else None)
+
+    def snapshot(self, t_ns: int, actors: list[str] | None = None) -> Snapshot:
+        """The state at ``t_ns`` of ``actors`` (default every actor with postures)."""
+        names = self.actors if actors is None else actors
+        states = [ActorState(a, self.model_at(a, t_ns), self.posture_at(a, t_ns)) for a in names]
+        events = [e for e in self.events if e.t_ns <= t_ns]
+        return Snapshot(t_ns, states, self.scene_at(t_ns), events)
+
+    def check_actors(self, actors: list[str] | None) -> list[str]:
+        """``actors`` checked against the recording (None: all). ExportError if unknown."""
+        known = self.actors
+        if not known:
+            raise ExportError("the recording holds no actor with a model and postures")
+        if not actors:
+            return known
+        unknown = [a for a in actors if a not in known]
+        if unknown:
+            raise ExportError(f"unknown actor {unknown[0]!r} (the recording has: {', '.join(known)})")
+        return list(actors)
+
+    def _posture_times(self, actor: str) -> list[int]:
+        cache = self.__dict__.setdefault("_times", {})
+        if actor not in cache:
+            cache[actor] = [p.t_ns for p in self.postures[actor]]
+        return cache[actor]
+
+
+def load_timeline(path: str | os.PathLike[str]) -> Timeline:
+    """Read a recording into a :class:`Timeline`. Raises RecordingError for a file that
+    is not a recording; a torn tail is logged and reported in ``dropped_bytes``.
+
+    A posture whose array sizes do not match its actor's model (or that arrives before
+    any model of its actor) is skipped and counted in ``invalid``.
+    """
+    reader = read_recording(path)
+    tl = Timeline()
+    for t_recv, _topic, msg in reader:
+        if isinstance(msg, protocol.Model):
+            tl.models.setdefault(msg.actor, []).append((t_recv, msg))
+        elif isinstance(msg, protocol.Posture):
+            entries = tl.models.get(msg.actor)
+            if not entries or not _fits(entries[-1][1], msg):
+                tl.invalid += 1
+                continue
+            tl.postures.setdefault(msg.actor, []).append(msg)
+        elif isinstance(msg, protocol.Scene):
+            tl.scenes.append(msg)
+        elif isinstance(msg, protocol.Event):
+            tl.events.append(msg)
+    for ps in tl.postures.values():
+        ps.sort(key=lambda p: (p.t_ns, p.seq))
+    tl.scenes.sort(key=lambda s: s.t_ns)
+    tl.events.sort(key=lambda e: e.t_ns)
+    tl.dropped_bytes = reader.dropped_bytes
+    tl.invalid += reader.invalid
+    if tl.invalid:
+        log.warning("%s: %d records skipped (invalid, or postures that do not fit their model)", path, tl.invalid)
+    return tl
+
+
+def _fits(model: protocol.Model, posture: protocol.Posture) -> bool:
+    return (len(posture.dofs) == len(model.dof_names) and len(posture.joints) == len(model.joint_names)
+            and len(posture.sensors) == len(model.sensor_names))
+
+
+def frame_times(timeline: Timeline, fps: float) -> np.ndarray:
+    """(F,) int64 times of frames at ``fps`` from the first posture to the last
+    (at least one frame)."""
+    t0, t1 = timeline.span()
+    step = 1e9 / fps
+    count = int(np.floor((t1 - t0) / step + 1e-6)) + 1
+    return t0 + np.round(np.arange(count) * step).astype(np.int64)
+
+
+def parse_frames(spec: str | None, count: int) -> list[int]:
+    """Frame indices from ``A:B:STEP`` (Python slice semantics, negative allowed; any
+    part may be empty) or a single index ``N``, over ``count`` frames. None: every frame.
+    Raises ExportError for a malformed spec or an empty selection."""
+    if spec is None:
+        return list(range(count))
+    parts = spec.split(":")
+    try:
+        if len(parts) == 1:
+            i = int(parts[0])
+            if not -count <= i < count:
+                raise ExportError(f"frame {i} out of range (the recording has {count} frames)")
+            return [i % count]
+        if len(parts) > 3:
+            raise ValueError
+        values = [int(p) if p.strip() else None for p in parts] + [None] * (3 - len(parts))
+    except ValueError:
+        raise ExportError(f"bad frame selection {spec!r} (expected N or A:B:STEP)") from None
+    if values[2] == 0:
+        raise ExportError("frame step must not be 0")
+    chosen = list(range(count))[slice(*values)]
+    if not chosen:
+        raise ExportError(f"frame selection {spec!r} is empty (the recording has {count} frames)")
+    return chosen
+
+
+def object_mesh(obj: protocol.SceneObject):
+    """The world-frame trimesh of a scene object (server.objects.make_object with its
+    shape, params and pose), or None if it cannot be built here (e.g. a ``mesh`` whose
+    ``path`` exists only on the server): logged, the caller draws without it."""
+    from server.errors import ServerError
+    from server.objects import make_object
+
+    try:
+        return make_object(obj.shape, _thaw(obj.params), np.asarray(obj.pose, float)).mesh()
+    except (ServerError, OSError, ValueError) as exc:
+        log.warning("object %s (%s) not drawn: %s", obj.name, obj.shape, exc)
+        return None
+
+
+def _thaw(value):
+    if isinstance(value, dict):
+        return {k: _thaw(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_thaw(v) for v in value]
+    return value
