@@ -1,0 +1,121 @@
+"""`prehension view text|web`: the viewer clients.
+
+``text`` is the terminal monitor (clients/monitor.py). ``web`` is the browser viewer in
+``clients.web``, imported only when chosen; when that package is not installed the
+command says so and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from prehension.cli import CliError, positive_float
+
+DEFAULT_SERVER = "tcp://127.0.0.1:7302"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="viewer", metavar="VIEWER", required=True)
+    text = sub.add_parser("text", help="a live table: actors, hand phases, held objects, rates, latency",
+                          description="Subscribe to the server and print a live table (refreshed in place "
+                                      "on a terminal): actors, posture rate, latency from t_ns and from the "
+                                      "glove capture, hand phases, held objects, scene and events.")
+    text.add_argument("--server", default=DEFAULT_SERVER, metavar="ENDPOINT",
+                      help=f"the server's PUB endpoint (default {DEFAULT_SERVER})")
+    text.add_argument("--interval", type=positive_float, default=0.5, metavar="S",
+                      help="seconds between refreshes (default 0.5)")
+    text.add_argument("--window", type=positive_float, default=2.0, metavar="S",
+                      help="seconds of history for rates and latencies (default 2)")
+    text.add_argument("--once", action="store_true",
+                      help="print one snapshot after --window seconds of messages and exit")
+    text.add_argument("--timeout", type=positive_float, default=10.0, metavar="S",
+                      help="with --once: give up (exit 2) if nothing arrives within S seconds (default 10)")
+    text.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                      help="stop after S seconds (default: until Ctrl-C)")
+    text.set_defaults(run=run_text)
+
+    web = sub.add_parser("web", help="serve a page that draws the actors in 3-D",
+                         description="Subscribe to the server and serve a web page drawing every actor "
+                                     "in 3-D (offline, no CDN).")
+    web.add_argument("--server", default=DEFAULT_SERVER, metavar="ENDPOINT",
+                     help=f"the server's PUB endpoint (default {DEFAULT_SERVER})")
+    web.add_argument("--http", default="127.0.0.1:7380", metavar="HOST:PORT",
+                     help="address the page is served on (default 127.0.0.1:7380)")
+    web.set_defaults(run=run_web)
+
+
+def run_web(args: argparse.Namespace) -> int:
+    try:
+        import clients.web as web
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("clients.web", "clients"):
+            raise
+        print("prehension view: error: the web viewer (clients.web) is not available in this version",
+              file=sys.stderr)
+        return 2
+    return int(web.run(args) or 0)
+
+
+def run_text(args: argparse.Namespace) -> int:
+    import time
+
+    import zmq
+
+    import protocol
+    from clients.monitor import MonitorState
+    from clients.recorder import TOPICS
+
+    state = MonitorState(window=args.window)
+    ctx = zmq.Context.instance()
+    sock = ctx.socket(zmq.SUB)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.MAXMSGSIZE, protocol.DEFAULT_MAX_SIZE + 4096)
+    for topic in TOPICS:
+        sock.setsockopt(zmq.SUBSCRIBE, topic)
+    sock.connect(args.server)
+    tty = sys.stdout.isatty() and not args.once
+    start = time.monotonic()
+    next_draw = start + args.interval
+    invalid = 0
+    try:
+        while True:
+            now = time.monotonic()
+            if args.duration is not None and now - start >= args.duration:
+                break
+            if args.once:
+                if state.first_ns is None and now - start >= args.timeout:
+                    raise CliError(f"no message from {args.server} within {args.timeout:g} s")
+                if state.first_ns is not None and time.time_ns() - state.first_ns >= state.window_ns:
+                    break
+            if sock.poll(50):
+                for _ in range(1000):
+                    try:
+                        frames = sock.recv_multipart(zmq.NOBLOCK)
+                    except zmq.Again:
+                        break
+                    try:
+                        state.feed(time.time_ns(), protocol.decode(frames))
+                    except protocol.ProtocolError:
+                        invalid += 1
+            if not args.once and time.monotonic() >= next_draw:
+                next_draw += args.interval
+                text = state.table(time.time_ns(), args.server)
+                if invalid:
+                    text += f"\n{invalid} invalid messages dropped"
+                sys.stdout.write(("\x1b[H\x1b[2J" if tty else "") + text + "\n" + ("" if tty else "\n"))
+                sys.stdout.flush()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sock.close(0)
+    if args.once:
+        text = state.table(time.time_ns(), args.server)
+        if invalid:
+            text += f"\n{invalid} invalid messages dropped"
+        print(text)
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:  # pragma: no cover - a viewer is required
+    raise CliError("choose a viewer: text or web")
