@@ -23,17 +23,23 @@ def new_figure(width_px: int = 900, height_px: int = 700):
 
 
 def draw_actor(ax, joint_parent: np.ndarray, joints: np.ndarray, spheres: np.ndarray | None = None,
-               active: Sequence[bool] | None = None, color: str = "tab:blue", label: str | None = None) -> None:
+               active: Sequence[bool] | None = None, color: str = "tab:blue", label: str | None = None,
+               scale: float = 1.0) -> None:
     """Draw bones from each joint to its parent, and sensor centres sized by radius.
 
-    joints: (J, 3) world metres; spheres: (m, 4) x, y, z, radius; active: (m,) touching.
+    joints: (J, 3) world metres; spheres: (m, 4) x, y, z, radius; active: (m,) touching
+    (drawn red); scale: marker size factor (1 suits a ~1 m wide view at 900 px).
     """
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
     segs = [(joints[p], joints[j]) for j, p in enumerate(joint_parent) if p >= 0]
-    for k, (a, b) in enumerate(segs):
-        ax.plot(*zip(a, b), color=color, linewidth=1.5, label=label if k == 0 else None)
+    # one collection for all bones: one artist instead of ~80 (drawing a GIF frame is
+    # dominated by artist count)
+    if segs:
+        ax.add_collection3d(Line3DCollection(segs, colors=color, linewidths=1.5, label=label))
     if spheres is not None and len(spheres):
         act = np.zeros(len(spheres), bool) if active is None else np.asarray(active, bool)
-        size = (spheres[:, 3] * 1500) ** 2 / 40
+        size = (spheres[:, 3] * 1500 * scale) ** 2 / 40
         ax.scatter(*spheres[~act, :3].T, s=size[~act], color="0.6", alpha=0.5, depthshade=False)
         if act.any():
             ax.scatter(*spheres[act, :3].T, s=size[act], color="tab:red", alpha=0.9, depthshade=False)
@@ -49,3 +55,12 @@ def equal_axes(ax, points: np.ndarray, margin: float = 0.1) -> None:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
+
+
+def draw_mesh(ax, vertices: np.ndarray, faces: np.ndarray, color: str = "tab:blue", alpha: float = 0.5,
+              label: str | None = None) -> None:
+    """Draw a triangle mesh: vertices (v, 3) world metres, faces (f, 3) indices."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    poly = Poly3DCollection(vertices[faces], facecolor=color, edgecolor="none", alpha=alpha, label=label)
+    ax.add_collection3d(poly)

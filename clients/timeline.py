@@ -106,6 +106,30 @@ class Timeline:
             raise ExportError(f"unknown actor {unknown[0]!r} (the recording has: {', '.join(known)})")
         return list(actors)
 
+    def feed(self, t_recv_ns: int, msg: protocol.Message) -> None:
+        """Add one message received at ``t_recv_ns``; call :meth:`finish` after the last."""
+        if isinstance(msg, protocol.Model):
+            self.models.setdefault(msg.actor, []).append((t_recv_ns, msg))
+        elif isinstance(msg, protocol.Posture):
+            entries = self.models.get(msg.actor)
+            if not entries or not _fits(entries[-1][1], msg):
+                self.invalid += 1
+                return
+            self.postures.setdefault(msg.actor, []).append(msg)
+        elif isinstance(msg, protocol.Scene):
+            self.scenes.append(msg)
+        elif isinstance(msg, protocol.Event):
+            self.events.append(msg)
+
+    def finish(self) -> None:
+        """Sort everything by time (postures by ``t_ns`` then ``seq``)."""
+        for ps in self.postures.values():
+            ps.sort(key=lambda p: (p.t_ns, p.seq))
+        self.scenes.sort(key=lambda s: s.t_ns)
+        self.events.sort(key=lambda e: e.t_ns)
+        self.models = {a: sorted(m, key=lambda e: e[0]) for a, m in self.models.items()}
+        self.__dict__.pop("_times", None)
+
     def _posture_times(self, actor: str) -> list[int]:
         cache = self.__dict__.setdefault("_times", {})
         if actor not in cache:
@@ -123,22 +147,8 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     reader = read_recording(path)
     tl = Timeline()
     for t_recv, _topic, msg in reader:
-        if isinstance(msg, protocol.Model):
-            tl.models.setdefault(msg.actor, []).append((t_recv, msg))
-        elif isinstance(msg, protocol.Posture):
-            entries = tl.models.get(msg.actor)
-            if not entries or not _fits(entries[-1][1], msg):
-                tl.invalid += 1
-                continue
-            tl.postures.setdefault(msg.actor, []).append(msg)
-        elif isinstance(msg, protocol.Scene):
-            tl.scenes.append(msg)
-        elif isinstance(msg, protocol.Event):
-            tl.events.append(msg)
-    for ps in tl.postures.values():
-        ps.sort(key=lambda p: (p.t_ns, p.seq))
-    tl.scenes.sort(key=lambda s: s.t_ns)
-    tl.events.sort(key=lambda e: e.t_ns)
+        tl.feed(t_recv, msg)
+    tl.finish()
     tl.dropped_bytes = reader.dropped_bytes
     tl.invalid += reader.invalid
     if tl.invalid:
