@@ -145,3 +145,22 @@ def test_module_imports_no_zmq_or_heavy_packages():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=os.path.dirname(os.path.dirname(os.path.dirname(__file__))), check=True)
     assert out.stdout.strip() == "[]"
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=400), st.integers(min_value=0, max_value=3))
+def test_any_bytes_after_a_header_read_cleanly(tmp_path_factory, garbage, keep):
+    """Whatever follows the header, the reader yields only intact records and stops."""
+    path = tmp_path_factory.mktemp("fuzz") / "g.rec"
+    with RecordingWriter(path, overwrite=True) as w:
+        for i in range(keep):
+            w.write_message(protocol.Event("ok", T0_NS + i), T0_NS)
+    with open(path, "ab") as f:
+        f.write(garbage)
+    r = read_recording(path)
+    got = list(r)
+    assert len(got) >= keep and all(m.kind == "ok" for _, _, m in got[:keep])
+    assert r.dropped_bytes <= len(garbage)

@@ -119,3 +119,32 @@ def test_refuses_existing_file(run_cli, tmp_path):
     res = run_cli("record", "--out", out, "--duration", "0.1")
     assert res.returncode == 2 and "exists" in res.stderr
     assert out.read_text() == "keep me"
+
+
+def test_sigterm_closes_the_file_cleanly(tmp_path, free_tcp_port):
+    out = tmp_path / "t.rec"
+    endpoint = f"tcp://127.0.0.1:{free_tcp_port}"
+    pub = zmq.Context.instance().socket(zmq.PUB)
+    pub.setsockopt(zmq.LINGER, 0)
+    pub.bind(endpoint)
+    proc = subprocess.Popen([sys.executable, "-m", "prehension", "record", "--server", endpoint, "--out", str(out)],
+                            env=cli_env(), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t_end = time.monotonic() + 20
+        seq = 0
+        while time.monotonic() < t_end:
+            pub.send_multipart(_posture(seq))
+            seq += 1
+            time.sleep(0.01)
+            if seq % 20 == 0 and out.exists() and len(_recorded_seqs(out)) > 10:
+                break
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        pub.close(0)
+    assert proc.returncode == 0, err
+    assert "recorded" in err
+    r = read_recording(out)
+    assert len(list(r)) > 10 and r.tail_error is None and r.dropped_bytes == 0

@@ -1,0 +1,45 @@
+"""The timeline: models before postures, sample and hold, frame numbering."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import protocol
+from clients.errors import ExportError
+from clients.recording import RecordingWriter
+from clients.timeline import frame_times, load_timeline
+from server.model import build_model
+from tests.clients.helpers import T0_NS, base_pose, model_message, posture_message
+
+
+def test_postures_without_or_unlike_their_model_are_skipped(tmp_path):
+    model = build_model()
+    base = base_pose()
+    q = model.rest_posture()
+    path = tmp_path / "t.rec"
+    with RecordingWriter(path) as w:
+        w.write_message(posture_message("ann", model, base, q, 0, T0_NS))  # before any model
+        w.write_message(model_message("ann", model, base))
+        w.write_message(posture_message("ann", model, base, q, 2, T0_NS + 2 * 10**8))
+        w.write_message(posture_message("ann", model, base, q, 1, T0_NS + 1 * 10**8))  # out of order
+        w.write_message(protocol.Posture("ann", 3, T0_NS + 3 * 10**8, np.zeros(2), np.zeros((1, 3)),
+                                         np.zeros((0, 4)), np.zeros(0, bool)))  # wrong sizes
+    tl = load_timeline(path)
+    assert [p.seq for p in tl.postures["ann"]] == [1, 2]
+    assert tl.invalid == 2
+    assert tl.posture_at("ann", T0_NS + 15 * 10**7).seq == 1  # sample and hold
+    assert tl.posture_at("ann", T0_NS) is None
+    assert list(frame_times(tl, 10)) == [T0_NS + 10**8, T0_NS + 2 * 10**8]
+    snap = tl.snapshot(T0_NS + 10**9)
+    assert snap.actors[0].posture.seq == 2 and snap.scene is None
+
+
+def test_empty_recording_has_no_frames(tmp_path):
+    path = tmp_path / "e.rec"
+    RecordingWriter(path).close()
+    tl = load_timeline(path)
+    with pytest.raises(ExportError, match="no posture"):
+        frame_times(tl, 10)
+    with pytest.raises(ExportError, match="no actor"):
+        tl.check_actors(None)
