@@ -36,13 +36,16 @@ def draw_actor(ax, joint_parent: np.ndarray, joints: np.ndarray, spheres: np.nda
     # one collection for all bones: one artist instead of ~80 (drawing a GIF frame is
     # dominated by artist count)
     if segs:
-        ax.add_collection3d(Line3DCollection(segs, colors=color, linewidths=1.5, label=label))
+        ax.add_collection3d(Line3DCollection(segs, colors=color, linewidths=1.5, label=label,
+                                                axlim_clip=True))
     if spheres is not None and len(spheres):
         act = np.zeros(len(spheres), bool) if active is None else np.asarray(active, bool)
         size = (spheres[:, 3] * 1500 * scale) ** 2 / 40
-        ax.scatter(*spheres[~act, :3].T, s=size[~act], color="0.6", alpha=0.5, depthshade=False)
+        ax.scatter(*spheres[~act, :3].T, s=size[~act], color="0.6", alpha=0.5, depthshade=False,
+                   axlim_clip=True)
         if act.any():
-            ax.scatter(*spheres[act, :3].T, s=size[act], color="tab:red", alpha=0.9, depthshade=False)
+            ax.scatter(*spheres[act, :3].T, s=size[act], color="tab:red", alpha=0.9, depthshade=False,
+                       axlim_clip=True, zorder=5)
 
 
 def equal_axes(ax, points: np.ndarray, margin: float = 0.1) -> None:
@@ -62,5 +65,6 @@ def draw_mesh(ax, vertices: np.ndarray, faces: np.ndarray, color: str = "tab:blu
     """Draw a triangle mesh: vertices (v, 3) world metres, faces (f, 3) indices."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    poly = Poly3DCollection(vertices[faces], facecolor=color, edgecolor="none", alpha=alpha, label=label)
+    poly = Poly3DCollection(vertices[faces], facecolor=color, edgecolor="none", alpha=alpha, label=label,
+                            axlim_clip=True)
     ax.add_collection3d(poly)

@@ -29,8 +29,12 @@ class RenderOptions:
     degrees, GIF ``fps``, ``margin`` metres around what is drawn."""
 
     def __init__(self, size: tuple[int, int] = (900, 700), elev: float = 18.0, azim: float = -60.0,
-                 fps: float = 10.0, margin: float = 0.1) -> None:
+                 fps: float = 10.0, margin: float = 0.1,
+                 look: tuple[float, float, float, float] | None = None) -> None:
         self.size, self.elev, self.azim, self.fps, self.margin = size, elev, azim, fps, margin
+        #: (x, y, z, half) metres: view a cube of half-size ``half`` around a point
+        #: instead of fitting everything (a close-up of a hand)
+        self.look = look
 
 
 def scene_bounds(snapshots: list[Snapshot]) -> np.ndarray:
@@ -50,7 +54,7 @@ def scene_bounds(snapshots: list[Snapshot]) -> np.ndarray:
     return pts
 
 
-def _draw(ax, snap: Snapshot, meshes: dict, colors: dict[str, str], t0_ns: int) -> None:
+def _draw(ax, snap: Snapshot, meshes: dict, colors: dict[str, str], t0_ns: int, marker_scale: float) -> None:
     from clients.drawing import draw_actor, draw_mesh
 
     if snap.scene is not None:
@@ -74,7 +78,7 @@ def _draw(ax, snap: Snapshot, meshes: dict, colors: dict[str, str], t0_ns: int) 
             draw_mesh(ax, vertices, faces, color="0.75", alpha=0.25)
         draw_actor(ax, np.asarray(state.model.joint_parents), np.asarray(p.joints, float),
                    np.asarray(p.sensors, float), np.asarray(p.active, bool), color=colors[state.name],
-                   label=state.name)
+                   label=state.name, scale=marker_scale)
         hands = ", ".join(f"{side[0].upper()}: {h.phase}" + (f" {h.object}" if h.object else "")
                           for side, h in sorted(p.hands.items(), reverse=True))
         phases.append(f"{state.name} [{hands}]" if hands else state.name)
@@ -133,7 +137,17 @@ def render(snapshots: list[Snapshot], out: str | Path, options: RenderOptions | 
     t0 = snapshots[0].t_ns if t0_ns is None else t0_ns
     names = sorted({a.name for s in snapshots for a in s.actors})
     colors = {n: _ACTOR_COLORS[i % len(_ACTOR_COLORS)] for i, n in enumerate(names)}
-    bounds = scene_bounds(snapshots)
+    if opts.look is None:
+        bounds = scene_bounds(snapshots)
+        margin = opts.margin
+    else:
+        x, y, z, half = opts.look
+        bounds = np.array([[x - half, y - half, z - half], [x + half, y + half, z + half]])
+        margin = 0.0
+    half_extent = (bounds.max(axis=0) - bounds.min(axis=0)).max() / 2 + margin
+    # sensor markers at ~0.7 of their true size (the axes span ~0.7 of the figure's
+    # height): neighbouring sensors overlap, smaller markers keep the fingers readable
+    marker_scale = 1.0 / max(half_extent, 1e-3) * opts.size[1] / 700
     fig, ax = new_figure(*opts.size)
     meshes: dict = {}
     images = []
@@ -141,8 +155,8 @@ def render(snapshots: list[Snapshot], out: str | Path, options: RenderOptions | 
     try:
         for k, snap in enumerate(snapshots):
             ax.cla()
-            _draw(ax, snap, meshes, colors, t0)
-            equal_axes(ax, bounds, opts.margin)
+            _draw(ax, snap, meshes, colors, t0, marker_scale)
+            equal_axes(ax, bounds, margin)
             ax.view_init(elev=opts.elev, azim=opts.azim)
             handles, labels = ax.get_legend_handles_labels()
             if handles:

@@ -24,6 +24,16 @@ def _view(text: str) -> tuple[float, float]:
     return elev, azim
 
 
+def _look(text: str) -> tuple[float, float, float, float]:
+    try:
+        x, y, z, half = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z,HALF in metres, got {text!r}") from None
+    if not half > 0:
+        raise argparse.ArgumentTypeError("HALF must be > 0")
+    return x, y, z, half
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = ("Draw frames offscreen (matplotlib): bones, sensor spheres (red when touching), "
                           "objects (orange when held). Frames are numbered at --fps from the first "
@@ -43,6 +53,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--size", type=_size, default=(900, 700), metavar="WxH", help="pixels (default 900x700)")
     parser.add_argument("--view", type=_view, default=(18.0, -60.0), metavar="ELEV,AZIM",
                         help="camera elevation and azimuth in degrees (default 18,-60)")
+    parser.add_argument("--look", type=_look, default=None, metavar="X,Y,Z,HALF",
+                        help="view a cube of half-size HALF metres around X,Y,Z (a close-up) instead of "
+                             "fitting everything")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
 
 
@@ -99,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         chosen = parse_frames(spec, len(times))
         snapshots = [timeline.snapshot(int(times[i]), actors) for i in chosen]
         written = render(snapshots, args.out, RenderOptions(size=args.size, elev=args.view[0], azim=args.view[1],
-                                                            fps=args.fps), t0_ns=int(times[0]))
+                                                            fps=args.fps, look=args.look), t0_ns=int(times[0]))
     except ClientError as exc:
         raise CliError(str(exc)) from None
     if args.json:

@@ -89,3 +89,51 @@ def write_recording(path: Path, actors=(("ann", (0.0, 0.0, 0.0), 0.0, 1.75),), n
                 w.write_message(protocol.Event("grasped", t, {"actor": names[0], "object": "cup"}), t)
                 w.write_message(scene_message(t, names, held_by=names[0]), t)
     return out
+
+
+def grasp_recording(path: Path, rate_hz: float = 30.0) -> dict:
+    """A realistic recording from the real grasp pipeline (server.grasping): ann reaches
+    for a cup for 1 s (the paper's cubic profile), closes her fingers for 0.4 s, then
+    holds it for 0.6 s with the contact sensors active. Used for docs/clients.md's
+    figures: ``python -c "from tests.clients.helpers import grasp_recording;
+    grasp_recording('grasp.rec')"``. Returns {"outcome", "model"}."""
+    from server.grasping import grasp
+    from server.motion import position_profile
+    from server.objects import make_object
+
+    model = build_model()
+    base = base_pose()
+    cup_pose = base_pose((0.42, -0.2, 1.0))
+    params = {"radius": 0.035, "height": 0.12}
+    outcome = grasp(model, make_object("cylinder", params, cup_pose), name="cup", base=base)
+    q0, q1 = model.rest_posture(), outcome.posture
+    hand = np.concatenate([model.hand_dofs(s) for s in ("right", "left")])
+    touching = {c.sensor for c in outcome.object_contacts("cup")}
+    contact_mask = np.array([s in touching for s in model.sensor_names])
+    dt = int(1e9 / rate_hz)
+    n = int(2.0 * rate_hz) + 1
+    with RecordingWriter(Path(path), meta={"source": "tests.clients.helpers.grasp_recording"}, overwrite=True) as w:
+        w.write_message(model_message("ann", model, base), T0_NS)
+
+        def scene(t, held):
+            cup = protocol.SceneObject("cup", "cylinder", params, cup_pose, "ann" if held else None)
+            return protocol.Scene(t, ["ann"], [cup])
+
+        w.write_message(scene(T0_NS, False), T0_NS)
+        for i in range(n):
+            t_s = i / rate_hz
+            q = q0.copy()
+            arm = float(position_profile(min(t_s / 1.0, 1.0)))
+            q = q0 + (q1 - q0) * arm
+            close = float(position_profile(np.clip((t_s - 1.0) / 0.4, 0.0, 1.0)))
+            q[hand] = q0[hand] + (q1[hand] - q0[hand]) * close
+            phase = "reaching" if t_s < 1.0 else "closing" if t_s < 1.4 else "holding"
+            active = contact_mask if t_s >= 1.4 else np.zeros(len(contact_mask), bool)
+            hands = {"right": {"phase": phase, "object": "cup", "strategy": outcome.decision.strategy},
+                     "left": {"phase": "idle"}}
+            t = T0_NS + i * dt
+            w.write_message(posture_message("ann", model, base, q, i, t, active, hands), t)
+            if abs(t_s - 1.4) < 0.5 / rate_hz:
+                w.write_message(protocol.Event("grasped", t, {"actor": "ann", "object": "cup"}), t)
+                w.write_message(scene(t, True), t)
+    return {"outcome": outcome, "model": model}
