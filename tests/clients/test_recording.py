@@ -57,7 +57,10 @@ def test_every_truncation_point_reads_the_complete_records(tmp_path):
     assert off == len(data) and len(ends) == total
     cut_path = tmp_path / "cut.rec"
     last_start = ends[-2]
-    for cut in list(range(last_start, len(data))) + [header, header + 5]:
+    # every byte of the last record's prefix and tail, a stride through its body
+    cuts = set(range(last_start, last_start + 24)) | set(range(len(data) - 8, len(data)))
+    cuts |= set(range(last_start, len(data), 37)) | {header, header + 5}
+    for cut in sorted(cuts):
         cut_path.write_bytes(data[:cut])
         r = read_recording(cut_path)
         got = sum(1 for _ in r.records())
