@@ -8,15 +8,18 @@ Mapping (docs/clients.md "BVH mapping"):
   Lengths are metres (times ``scale``).
 * Hierarchy: a root ``body`` (the body frame: the point on the floor between the feet,
   posed by the model's ``base``) with 6 channels ``Xposition Yposition Zposition
-  Zrotation Xrotation Yrotation``; under it the model's joints in model order. A joint
-  whose DOF axis is ±X, ±Y or ±Z in the BVH frame gets ONE channel: its DOF in degrees,
-  negated when the axis points the negative way (e.g. ``r_shoulder_flexion``, axis −Y
-  in the world = +Z in BVH: ``Zrotation = +q``; ``r_clav_abduct``, axis −X:
-  ``Xrotation = −q``). A joint with another axis (the thumb's twist and abduct) gets
-  ``Zrotation Xrotation Yrotation``, the ZXY Euler angles of its rotation. Sites
-  without a DOF that carry children (``pelvis``, ``neck``) get the three rotation
-  channels too (always 0), since some importers reject ``CHANNELS 0``. Sites without
-  children (``head``, fingertips, hand centers) are ``End Site`` entries.
+  Zrotation Xrotation Yrotation``; under it the model's joints in model order, each a
+  JOINT with the three channels ``Zrotation Xrotation Yrotation`` (R = Rz·Rx·Ry).
+  Blender's importer accepts only 0 or 3 rotation channels per joint (it looks the
+  order up in a table of full permutations), so single-channel joints are not an
+  option. A joint whose DOF axis is ±X, ±Y or ±Z in the BVH frame carries its DOF, in
+  degrees, in that axis' channel, negated when the axis points the negative way (e.g.
+  ``r_shoulder_flexion``, axis −Y in the world = +Z in BVH: ``Zrotation = +q``;
+  ``r_clav_abduct``, axis −X: ``Xrotation = −q``), and 0 in the two others. A joint
+  with another axis (the thumb's twist and abduct) carries the ZXY Euler angles of its
+  rotation. Sites without a DOF that carry children (``pelvis``, ``neck``) have the
+  three channels at 0. Sites without children (``head``, fingertips, hand centers) are
+  ``End Site`` entries.
 * Offsets: a joint's OFFSET is its rest offset from its parent, measured from the
   recording itself (``R_parent^T (p_joint − p_parent)`` with the world rotations from
   the DOFs), so it is right whatever the actor's height and hand length.
@@ -51,7 +54,9 @@ class BvhJoint:
     """One BVH node: ``name``, ``parent`` (index into the node list, -1 for the root),
     ``offset`` (3,) BVH frame metres, ``channels`` (names), ``end_site`` (True: an
     End Site, no channels), ``model_joint`` (index in the model's joints, -1 for the
-    root), and for single-channel joints ``sign`` (+1/-1) of the DOF."""
+    root). For a joint whose DOF axis is a BVH axis: ``dof_channel``, the index in
+    ``channels`` that carries the DOF, and its ``sign`` (+1/-1); else ``dof_channel``
+    is -1 (Euler angles, or zeros for a site)."""
 
     name: str
     parent: int
@@ -59,6 +64,7 @@ class BvhJoint:
     channels: tuple[str, ...]
     end_site: bool
     model_joint: int
+    dof_channel: int = -1
     sign: float = 1.0
 
 
@@ -130,8 +136,8 @@ def bvh_skeleton(msg: protocol.Model, postures: list[protocol.Posture],
             k = int(np.argmax(np.abs(axis)))
             aligned = abs(abs(axis[k]) - 1.0) < 1e-9 and np.allclose(ref.joint_rotation[j], np.eye(3))
             if aligned:
-                nodes.append(BvhJoint(name, parent_node, offset, (_AXIS_NAMES[k] + "rotation",), False, j,
-                                      float(np.sign(axis[k]))))
+                nodes.append(BvhJoint(name, parent_node, offset, _EULER, False, j,
+                                      _EULER.index(_AXIS_NAMES[k] + "rotation"), float(np.sign(axis[k]))))
             else:
                 nodes.append(BvhJoint(name, parent_node, offset, _EULER, False, j))
         node_of_joint[j] = len(nodes) - 1
@@ -155,7 +161,7 @@ def _depth_first(nodes: list[BvhJoint]) -> list[BvhJoint]:
     for old in order:
         n = nodes[old]
         out.append(BvhJoint(n.name, new_index.get(n.parent, -1), n.offset, n.channels, n.end_site,
-                            n.model_joint, n.sign))
+                            n.model_joint, n.dof_channel, n.sign))
     return out
 
 
@@ -200,8 +206,10 @@ def bvh_text(timeline: Timeline, actor: str, *, fps: float | None = None, scale:
         if node.end_site:
             continue
         j = node.model_joint
-        if len(node.channels) == 1:
-            columns.append(node.sign * q[:, int(ref.joint_dof[j])])
+        if node.dof_channel >= 0:
+            three = [np.zeros(len(q))] * 3
+            three[node.dof_channel] = node.sign * q[:, int(ref.joint_dof[j])]
+            columns += three
             continue
         # local rotation = R_parent^T R_joint (body frame), then into BVH axes
         r_joint = frames.rotations[:, j]

@@ -85,10 +85,16 @@ def _write(path: str, text: str) -> None:
         raise CliError(f"cannot write {path}: {exc.strerror}") from None
 
 
+def _check_json(args: argparse.Namespace) -> None:
+    if args.json and args.output == "-":
+        raise CliError("--json needs -o FILE: stdout carries the export")
+
+
 def run_bvh(args: argparse.Namespace) -> int:
     from clients.errors import ClientError
     from clients.export_bvh import bvh_text
 
+    _check_json(args)
     timeline = _load(args.recording)
     summaries = []
     try:
@@ -114,6 +120,7 @@ def run_csv(args: argparse.Namespace) -> int:
     from clients.errors import ClientError
     from clients.export_csv import csv_text
 
+    _check_json(args)
     timeline = _load(args.recording)
     try:
         text, summary = csv_text(timeline, args.actor, fps=args.fps)

@@ -157,29 +157,39 @@ def test_bvh_round_trips_angles_and_positions(recorded, actor):
             w = np.array([r_body[2, 1] - r_body[1, 2], r_body[0, 2] - r_body[2, 0], r_body[1, 0] - r_body[0, 1]]) / 2
             angle = math.degrees(math.atan2(axis @ w, (np.trace(r_body) - 1) / 2))
             worst_angle = max(worst_angle, abs(angle - q[f, d]))
-            if len(nodes[i]["channels"]) == 1:  # one channel = the DOF itself, signed
-                assert abs(abs(nodes_value(nodes, row, i)) - abs(q[f, d])) < 1e-4
+            values = nodes_values(nodes, row, i)
+            if model.joint_axis[j][np.argmax(np.abs(model.joint_axis[j]))] ** 2 > 1 - 1e-12:
+                # an axis-aligned DOF sits in one channel, signed; the others are 0
+                nonzero = [v for v in values if v != 0.0]
+                assert len(nonzero) <= 1 and abs(abs(sum(values)) - abs(q[f, d])) < 1e-4
     assert worst_angle < 1e-3  # degrees (6 decimals in the file, float32 on the wire)
     assert worst_pos < 2e-5  # metres
 
 
-def nodes_value(nodes, row, i):
+def nodes_values(nodes, row, i):
     k = sum(len(n["channels"]) for n in nodes[:i])
-    return row[k]
+    return list(row[k:k + len(nodes[i]["channels"])])
 
 
 def test_channels_follow_the_axis_table(recorded):
-    timeline, _ = recorded
-    nodes, _, _ = parse_bvh(bvh_text(timeline, "ann")[0])
+    timeline, truth = recorded
+    model, _, q, _ = truth["ann"]
+    nodes, _, motion = parse_bvh(bvh_text(timeline, "ann")[0])
     channels = {n["name"]: n["channels"] for n in nodes}
     assert channels["body"] == ["Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"]
-    assert channels["r_shoulder_flexion"] == ["Zrotation"]  # world -Y = BVH +Z
-    assert channels["l_shoulder_flexion"] == ["Zrotation"]  # mirrored axis, same channel
-    assert channels["r_clav_rotate"] == ["Yrotation"]  # world +Z = BVH +Y
-    assert channels["r_index_fl1"] == ["Xrotation"]
-    assert channels["r_thumb_twist"] == ["Zrotation", "Xrotation", "Yrotation"]  # oblique axis
-    assert channels["neck"] == ["Zrotation", "Xrotation", "Yrotation"]
+    # Blender's importer needs 0 or 3 rotation channels on every joint
+    assert all(c == ["Zrotation", "Xrotation", "Yrotation"] for name, c in channels.items()
+               if name != "body" and not name.endswith("/end"))
     assert sum(n["end"] for n in nodes) == 13  # head, 2 x (5 tips + hand center)
+    index = {n["name"]: i for i, n in enumerate(nodes)}
+    for joint, channel, sign in (("r_shoulder_flexion", 0, 1), ("l_shoulder_flexion", 0, 1),  # world -Y = BVH +Z
+                                 ("r_clav_rotate", 2, 1), ("l_clav_rotate", 2, -1),  # world +Z = BVH +Y
+                                 ("r_clav_abduct", 1, -1), ("r_index_fl1", 1, -1), ("l_index_fl1", 1, 1)):
+        values = np.array([nodes_values(nodes, row, index[joint]) for row in motion])
+        assert values[:, channel] == pytest.approx(sign * q[:, model.dof(joint)], abs=1e-4)
+        assert np.all(np.delete(values, channel, axis=1) == 0)
+    twist = np.array([nodes_values(nodes, row, index["r_thumb_twist"]) for row in motion])
+    assert np.count_nonzero(np.abs(twist).max(axis=0) > 1e-3) >= 2  # an oblique axis: Euler angles
 
 
 def test_custom_hand_length_offsets_come_from_the_recording(tmp_path):
