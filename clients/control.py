@@ -94,7 +94,10 @@ def send_request(endpoint: str, payload: bytes, request_id: Any, timeout: float)
     sock.setsockopt(zmq.LINGER, 0)
     sock.setsockopt(zmq.MAXMSGSIZE, protocol.DEFAULT_MAX_SIZE + 1024)
     try:
-        sock.connect(endpoint)
+        try:
+            sock.connect(endpoint)
+        except zmq.ZMQError as exc:
+            raise ControlError(f"cannot connect to {endpoint!r}: {exc.strerror}") from None
         sock.send(payload)
         if not sock.poll(int(timeout * 1000), zmq.POLLIN):
             raise NoReply(f"no answer from {endpoint} within {timeout:g} s")

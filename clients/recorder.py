@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from clients.errors import ClientError
 from clients.recording import RecordingWriter
 
 log = logging.getLogger(__name__)
@@ -41,6 +42,29 @@ class RecorderStats:
                 "seconds": round(self.seconds, 3), "bytes": self.bytes}
 
 
+def open_subscriber(endpoint: str, max_size: int | None = None):
+    """A zmq SUB socket connected to ``endpoint`` and subscribed to the server's topics
+    (:data:`TOPICS`); frames over ``max_size`` (default the protocol's 1 MiB) plus the
+    topic are refused by ZeroMQ itself. Raises ClientError for a malformed endpoint."""
+    import zmq
+
+    import protocol
+
+    limit = protocol.DEFAULT_MAX_SIZE if max_size is None else max_size
+    sock = zmq.Context.instance().socket(zmq.SUB)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.RCVHWM, 100_000)
+    sock.setsockopt(zmq.MAXMSGSIZE, limit + 4096)
+    for topic in TOPICS:
+        sock.setsockopt(zmq.SUBSCRIBE, topic)
+    try:
+        sock.connect(endpoint)
+    except zmq.ZMQError as exc:
+        sock.close(0)
+        raise ClientError(f"cannot connect to {endpoint!r}: {exc.strerror}") from None
+    return sock
+
+
 def record(endpoint: str, path: str, *, duration: float | None = None, overwrite: bool = False,
            should_stop: Callable[[], bool] = lambda: False, flush_interval: float = 0.05,
            fsync_interval: float = 1.0, max_size: int | None = None) -> RecorderStats:
@@ -56,17 +80,14 @@ def record(endpoint: str, path: str, *, duration: float | None = None, overwrite
 
     limit = protocol.DEFAULT_MAX_SIZE if max_size is None else max_size
     stats = RecorderStats()
-    ctx = zmq.Context.instance()
-    sock = ctx.socket(zmq.SUB)
-    sock.setsockopt(zmq.LINGER, 0)
-    sock.setsockopt(zmq.RCVHWM, 100_000)
-    sock.setsockopt(zmq.MAXMSGSIZE, limit + 4096)  # oversize frames never reach us
-    for topic in TOPICS:
-        sock.setsockopt(zmq.SUBSCRIBE, topic)
-    writer = RecordingWriter(path, meta={"source": endpoint, "tool": "prehension record"},
-                             flush_interval=flush_interval, fsync_interval=fsync_interval,
-                             overwrite=overwrite)
-    sock.connect(endpoint)
+    sock = open_subscriber(endpoint, limit)
+    try:
+        writer = RecordingWriter(path, meta={"source": endpoint, "tool": "prehension record"},
+                                 flush_interval=flush_interval, fsync_interval=fsync_interval,
+                                 overwrite=overwrite)
+    except BaseException:
+        sock.close(0)
+        raise
     log.info("recording %s into %s", endpoint, path)
     start = time.monotonic()
     end = None if duration is None else start + duration

@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"cannot encode the request: {exc}") from None
     try:
         reply = send_request(args.server, payload, request_id, args.timeout)
-    except NoReply as exc:
+    except (NoReply, ControlError) as exc:
         raise CliError(str(exc)) from None
     print_json(jsonable(reply.to_wire()))
     if not reply.ok:

@@ -65,16 +65,11 @@ def _live_timeline(endpoint: str, duration: float):
     import zmq
 
     import protocol
-    from clients.recorder import TOPICS
+    from clients.recorder import open_subscriber
     from clients.timeline import Timeline
 
     tl = Timeline()
-    sock = zmq.Context.instance().socket(zmq.SUB)
-    sock.setsockopt(zmq.LINGER, 0)
-    sock.setsockopt(zmq.MAXMSGSIZE, protocol.DEFAULT_MAX_SIZE + 4096)
-    for topic in TOPICS:
-        sock.setsockopt(zmq.SUBSCRIBE, topic)
-    sock.connect(endpoint)
+    sock = open_subscriber(endpoint)
     end = time.monotonic() + duration
     try:
         while (left := end - time.monotonic()) > 0:
@@ -106,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--out must end in .png or .gif, got {args.out!r}")
     try:
         timeline = load_timeline(args.recording) if args.recording else _live_timeline(args.server, args.duration)
+        if args.server and not timeline.actors:
+            raise CliError(f"no actor (model and postures) seen on {args.server} in {args.duration:g} s")
         actors = timeline.check_actors(args.actor)
         times = frame_times(timeline, args.fps)
         spec = args.frames if args.frames is not None or args.out.lower().endswith(".gif") else "-1"

@@ -64,16 +64,10 @@ def run_text(args: argparse.Namespace) -> int:
 
     import protocol
     from clients.monitor import MonitorState
-    from clients.recorder import TOPICS
+    from clients.recorder import open_subscriber
 
     state = MonitorState(window=args.window)
-    ctx = zmq.Context.instance()
-    sock = ctx.socket(zmq.SUB)
-    sock.setsockopt(zmq.LINGER, 0)
-    sock.setsockopt(zmq.MAXMSGSIZE, protocol.DEFAULT_MAX_SIZE + 4096)
-    for topic in TOPICS:
-        sock.setsockopt(zmq.SUBSCRIBE, topic)
-    sock.connect(args.server)
+    sock = open_subscriber(args.server)
     tty = sys.stdout.isatty() and not args.once
     start = time.monotonic()
     next_draw = start + args.interval

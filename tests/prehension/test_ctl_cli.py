@@ -103,3 +103,11 @@ def test_no_answer_exits_2_within_the_timeout(run_cli, free_tcp_port):
         mute.close()
     assert res.returncode == 2 and "no answer" in res.stderr
     assert len(mute.requests) == 1
+
+
+def test_malformed_endpoint_is_one_line(run_cli, tmp_path):
+    res = run_cli("ctl", "ping", "--server", "tcp://127.0.0.1")
+    assert res.returncode == 2 and "cannot connect" in res.stderr and "Traceback" not in res.stderr
+    res = run_cli("record", "--server", "tcp://127.0.0.1", "--out", tmp_path / "x.rec", "--duration", "0.2")
+    assert res.returncode == 2 and "cannot connect" in res.stderr
+    assert not (tmp_path / "x.rec").exists()
