@@ -188,7 +188,7 @@ def bvh_text(timeline: Timeline, actor: str, *, fps: float | None = None, scale:
     all_bases = np.array([np.asarray(timeline.model_at(actor, p.t_ns).base, float) for p in postures])
     nodes, ref = bvh_skeleton(first, postures, all_bases)
     fps = default_fps(postures) if fps is None else float(fps)
-    times = frame_times(_Single(timeline, actor), fps)
+    times = frame_times(timeline, fps, actor)
     chosen = [timeline.posture_at(actor, int(t)) for t in times]
     q = np.array([p.dofs for p in chosen], float)  # (F, n) degrees
     bases = np.array([np.asarray(timeline.model_at(actor, p.t_ns).base, float) for p in chosen])
@@ -246,13 +246,3 @@ def _write_node(lines: list[str], nodes: list[BvhJoint], i: int, depth: int, sca
         if child.parent == i:
             _write_node(lines, nodes, k, depth + 1, scale)
     lines.append(f"{pad}}}")
-
-
-class _Single:
-    """A view of one actor's postures for :func:`frame_times`."""
-
-    def __init__(self, timeline: Timeline, actor: str) -> None:
-        self._postures = timeline.postures[actor]
-
-    def span(self) -> tuple[int, int]:
-        return self._postures[0].t_ns, self._postures[-1].t_ns

@@ -65,9 +65,11 @@ class Timeline:
         """Actors that have a model and at least one posture, in order of appearance."""
         return [a for a in self.models if self.postures.get(a)]
 
-    def span(self) -> tuple[int, int]:
-        """(first, last) posture time over all actors; ExportError if there is none."""
-        times = [p.t_ns for ps in self.postures.values() for p in ps]
+    def span(self, actor: str | None = None) -> tuple[int, int]:
+        """(first, last) posture time of ``actor`` (default: over all actors);
+        ExportError if there is none."""
+        groups = self.postures.values() if actor is None else [self.postures.get(actor, [])]
+        times = [p.t_ns for ps in groups for p in ps]
         if not times:
             raise ExportError("the recording holds no posture")
         return min(times), max(times)
@@ -161,10 +163,10 @@ def _fits(model: protocol.Model, posture: protocol.Posture) -> bool:
             and len(posture.sensors) == len(model.sensor_names))
 
 
-def frame_times(timeline: Timeline, fps: float) -> np.ndarray:
-    """(F,) int64 times of frames at ``fps`` from the first posture to the last
-    (at least one frame)."""
-    t0, t1 = timeline.span()
+def frame_times(timeline: Timeline, fps: float, actor: str | None = None) -> np.ndarray:
+    """(F,) int64 times of frames at ``fps`` from the first posture to the last (of
+    ``actor``, default of any actor); at least one frame."""
+    t0, t1 = timeline.span(actor)
     step = 1e9 / fps
     count = int(np.floor((t1 - t0) / step + 1e-6)) + 1
     return t0 + np.round(np.arange(count) * step).astype(np.int64)

@@ -194,7 +194,6 @@ def test_channels_follow_the_axis_table(recorded):
 
 def test_custom_hand_length_offsets_come_from_the_recording(tmp_path):
     """The model message has no hand length: offsets are measured, not rebuilt."""
-    import protocol
     from clients.recording import RecordingWriter
     from tests.clients.helpers import base_pose, model_message, motion, posture_message
 
@@ -211,7 +210,6 @@ def test_custom_hand_length_offsets_come_from_the_recording(tmp_path):
     world = bvh_fk(nodes, motion_rows[-1])[0] @ C
     tip = [i for i, n in enumerate(nodes) if n["name"] == "r_middle_fl3"][0]
     assert np.abs(world[tip] - joints[model.joint("r_middle_fl3")]).max() < 2e-5
-    del protocol
 
 
 def test_euler_zxy_inverts_the_product():
