@@ -144,6 +144,9 @@ def run_gltf(args: argparse.Namespace) -> int:
         actors = timeline.check_actors(args.actor)
         times = frame_times(timeline, args.fps)
         if args.time is not None:
+            span = (times[-1] - times[0]) / 1e9
+            if not 0 <= args.time <= span:
+                raise CliError(f"--time {args.time:g} s is outside the recording (0 to {span:.3f} s)")
             t = int(times[0] + args.time * 1e9)
             frame = None
         else:

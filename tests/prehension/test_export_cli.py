@@ -82,6 +82,10 @@ def test_errors_are_one_line(run_cli, rec, tmp_path):
     assert res.returncode == 2 and "not a prehension recording" in res.stderr
     res = run_cli("export", "gltf", path, "-o", tmp_path / "x.glb", "--frame", "99")
     assert res.returncode == 2 and "out of range" in res.stderr
+    res = run_cli("export", "gltf", path, "-o", tmp_path / "x.glb", "--time", "-1")
+    assert res.returncode == 2 and "outside the recording" in res.stderr
+    res = run_cli("export", "csv", path, "-o", "-", "--json")
+    assert res.returncode == 2 and "--json needs -o FILE" in res.stderr
 
 
 def test_urdf_still_works(run_cli, tmp_path):
