@@ -1,8 +1,10 @@
 """`prehension view text|web`: the viewer clients.
 
 ``text`` is the terminal monitor (clients/monitor.py). ``web`` is the browser viewer in
-``clients.web``, imported only when chosen; when that package is not installed the
-command says so and exits 2.
+``clients.web``: its options come from ``clients.web.add_arguments(parser)`` and it runs
+``clients.web.run(args)`` (that package imports nothing heavy, so asking it for its
+options costs nothing). When the package is not installed, ``view web`` says so and
+exits 2.
 """
 
 from __future__ import annotations
@@ -38,19 +40,26 @@ def configure(parser: argparse.ArgumentParser) -> None:
     web = sub.add_parser("web", help="serve a page that draws the actors in 3-D",
                          description="Subscribe to the server and serve a web page drawing every actor "
                                      "in 3-D (offline, no CDN).")
-    web.add_argument("--server", default=DEFAULT_SERVER, metavar="ENDPOINT",
-                     help=f"the server's PUB endpoint (default {DEFAULT_SERVER})")
-    web.add_argument("--http", default="127.0.0.1:7380", metavar="HOST:PORT",
-                     help="address the page is served on (default 127.0.0.1:7380)")
+    web_module = _web_module()
+    if web_module is not None:
+        web_module.add_arguments(web)
     web.set_defaults(run=run_web)
 
 
-def run_web(args: argparse.Namespace) -> int:
+def _web_module():
+    """``clients.web``, or None when this installation has no web viewer."""
     try:
         import clients.web as web
     except ModuleNotFoundError as exc:
         if exc.name not in ("clients.web", "clients"):
             raise
+        return None
+    return web
+
+
+def run_web(args: argparse.Namespace) -> int:
+    web = _web_module()
+    if web is None:
         print("prehension view: error: the web viewer (clients.web) is not available in this version",
               file=sys.stderr)
         return 2
