@@ -153,8 +153,14 @@ class RecordingWriter:
         if self._fd is None:
             raise RecordingError("recording is closed")
         if isinstance(topic, str):
-            topic = topic.encode("ascii")
-        record = encode_record(time.time_ns() if t_ns is None else int(t_ns), bytes(topic), bytes(payload))
+            try:
+                topic = topic.encode("ascii")
+            except UnicodeEncodeError:
+                raise RecordingError(f"topic {topic[:40]!r} is not ASCII") from None
+        t = time.time_ns() if t_ns is None else t_ns
+        if type(t) is not int or not 0 <= t < 1 << 64:
+            raise RecordingError(f"t_ns must be an integer in 0..2**64-1, got {t!r}")
+        record = encode_record(t, bytes(topic), bytes(payload))
         self._buffer.append(record)
         self._buffered += len(record)
         self.records += 1
