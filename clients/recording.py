@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import json
 import logging
+import numbers
 import os
 import struct
 import time
@@ -158,9 +159,10 @@ class RecordingWriter:
             except UnicodeEncodeError:
                 raise RecordingError(f"topic {topic[:40]!r} is not ASCII") from None
         t = time.time_ns() if t_ns is None else t_ns
-        if type(t) is not int or not 0 <= t < 1 << 64:
+        # numpy integers are fine (a runner's clock may be one); bools and floats are not
+        if isinstance(t, bool) or not isinstance(t, numbers.Integral) or not 0 <= int(t) < 1 << 64:
             raise RecordingError(f"t_ns must be an integer in 0..2**64-1, got {t!r}")
-        record = encode_record(t, bytes(topic), bytes(payload))
+        record = encode_record(int(t), bytes(topic), bytes(payload))
         self._buffer.append(record)
         self._buffered += len(record)
         self.records += 1

@@ -135,7 +135,10 @@ def test_flush_happens_when_the_oldest_record_is_due(tmp_path):
     assert w.next_deadline() == pytest.approx(0.9499)  # the pending fsync
     clock.now += 0.95
     assert w.flush_if_due() and w.next_deadline() is None
-    for bad in (-1, 1 << 64, 1.5):
+    import numpy as np
+
+    w.write(b"event", b"", np.int64(5))
+    for bad in (-1, 1 << 64, 1.5, True):
         with pytest.raises(RecordingError, match="t_ns"):
             w.write(b"event", b"", bad)
     with pytest.raises(RecordingError, match="ASCII"):
