@@ -11,6 +11,16 @@ from typing import Sequence
 import numpy as np
 
 
+def _clip() -> dict:
+    """``axlim_clip=True`` where matplotlib has it (3.10+): artists outside the axis limits
+    are not drawn, which close-ups (``prehension render --look``) need; older versions
+    draw everything."""
+    import matplotlib
+
+    major, minor = (int(p) for p in matplotlib.__version__.split(".")[:2])
+    return {"axlim_clip": True} if (major, minor) >= (3, 10) else {}
+
+
 def new_figure(width_px: int = 900, height_px: int = 700):
     import matplotlib
 
@@ -36,16 +46,14 @@ def draw_actor(ax, joint_parent: np.ndarray, joints: np.ndarray, spheres: np.nda
     # one collection for all bones: one artist instead of ~80 (drawing a GIF frame is
     # dominated by artist count)
     if segs:
-        ax.add_collection3d(Line3DCollection(segs, colors=color, linewidths=1.5, label=label,
-                                                axlim_clip=True))
+        ax.add_collection3d(Line3DCollection(segs, colors=color, linewidths=1.5, label=label, **_clip()))
     if spheres is not None and len(spheres):
         act = np.zeros(len(spheres), bool) if active is None else np.asarray(active, bool)
         size = (spheres[:, 3] * 1500 * scale) ** 2 / 40
-        ax.scatter(*spheres[~act, :3].T, s=size[~act], color="0.6", alpha=0.5, depthshade=False,
-                   axlim_clip=True)
+        ax.scatter(*spheres[~act, :3].T, s=size[~act], color="0.6", alpha=0.5, depthshade=False, **_clip())
         if act.any():
             ax.scatter(*spheres[act, :3].T, s=size[act], color="tab:red", alpha=0.9, depthshade=False,
-                       axlim_clip=True, zorder=5)
+                       zorder=5, **_clip())
 
 
 def equal_axes(ax, points: np.ndarray, margin: float = 0.1) -> None:
@@ -66,5 +74,5 @@ def draw_mesh(ax, vertices: np.ndarray, faces: np.ndarray, color: str = "tab:blu
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     poly = Poly3DCollection(vertices[faces], facecolor=color, edgecolor="none", alpha=alpha, label=label,
-                            axlim_clip=True)
+                            **_clip())
     ax.add_collection3d(poly)
