@@ -1,25 +1,124 @@
-"""TEMPORARY `prehension view web` for the web viewer's tests (the lead drops this file
-at merge in favour of the real view.py, which calls the same clients.web entry points)."""
+"""`prehension view text|web`: the viewer clients.
+
+``text`` is the terminal monitor (clients/monitor.py). ``web`` is the browser viewer in
+``clients.web``: its options come from ``clients.web.add_arguments(parser)`` and it runs
+``clients.web.run(args)`` (that package imports nothing heavy, so asking it for its
+options costs nothing). When the package is not installed, ``view web`` says so and
+exits 2.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+
+from prehension.cli import CliError, positive_float
+
+DEFAULT_SERVER = "tcp://127.0.0.1:7302"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="viewer", metavar="VIEWER", required=True)
-    web = sub.add_parser("web", help="serve the 3-D web viewer")
-    import clients.web
+    text = sub.add_parser("text", help="a live table: actors, hand phases, held objects, rates, latency",
+                          description="Subscribe to the server and print a live table (refreshed in place "
+                                      "on a terminal): actors, posture rate, latency from t_ns and from the "
+                                      "glove capture, hand phases, held objects, scene and events.")
+    text.add_argument("--server", default=DEFAULT_SERVER, metavar="ENDPOINT",
+                      help=f"the server's PUB endpoint (default {DEFAULT_SERVER})")
+    text.add_argument("--interval", type=positive_float, default=0.5, metavar="S",
+                      help="seconds between refreshes (default 0.5)")
+    text.add_argument("--window", type=positive_float, default=2.0, metavar="S",
+                      help="seconds of history for rates and latencies (default 2)")
+    text.add_argument("--once", action="store_true",
+                      help="print one snapshot after --window seconds of messages and exit")
+    text.add_argument("--timeout", type=positive_float, default=10.0, metavar="S",
+                      help="with --once: give up (exit 2) if nothing arrives within S seconds (default 10)")
+    text.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                      help="stop after S seconds (default: until Ctrl-C)")
+    text.set_defaults(run=run_text)
 
-    clients.web.add_arguments(web)
-    web.set_defaults(run=_run_web)
+    web = sub.add_parser("web", help="serve a page that draws the actors in 3-D",
+                         description="Subscribe to the server and serve a web page drawing every actor "
+                                     "in 3-D (offline, no CDN).")
+    web_module = _web_module()
+    if web_module is not None:
+        web_module.add_arguments(web)
+    web.set_defaults(run=run_web)
 
 
-def _run_web(args: argparse.Namespace) -> int:
-    import clients.web
+def _web_module():
+    """``clients.web``, or None when this installation has no web viewer."""
+    try:
+        import clients.web as web
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("clients.web", "clients"):
+            raise
+        return None
+    return web
 
-    return clients.web.main(args)
+
+def run_web(args: argparse.Namespace) -> int:
+    web = _web_module()
+    if web is None:
+        print("prehension view: error: the web viewer (clients.web) is not available in this version",
+              file=sys.stderr)
+        return 2
+    return int(web.run(args) or 0)
 
 
-def run(args: argparse.Namespace) -> int:
-    return _run_web(args)
+def run_text(args: argparse.Namespace) -> int:
+    import time
+
+    import zmq
+
+    import protocol
+    from clients.monitor import MonitorState
+    from clients.recorder import open_subscriber
+
+    state = MonitorState(window=args.window)
+    sock = open_subscriber(args.server)
+    tty = sys.stdout.isatty() and not args.once
+    start = time.monotonic()
+    next_draw = start + args.interval
+    invalid = 0
+    try:
+        while True:
+            now = time.monotonic()
+            if args.duration is not None and now - start >= args.duration:
+                break
+            if args.once:
+                if state.first_ns is None and now - start >= args.timeout:
+                    raise CliError(f"no message from {args.server} within {args.timeout:g} s")
+                if state.first_ns is not None and time.time_ns() - state.first_ns >= state.window_ns:
+                    break
+            if sock.poll(50):
+                for _ in range(1000):
+                    try:
+                        frames = sock.recv_multipart(zmq.NOBLOCK)
+                    except zmq.Again:
+                        break
+                    try:
+                        state.feed(time.time_ns(), protocol.decode(frames))
+                    except protocol.ProtocolError:
+                        invalid += 1
+            if not args.once and time.monotonic() >= next_draw:
+                next_draw += args.interval
+                text = state.table(time.time_ns(), args.server)
+                if invalid:
+                    text += f"\n{invalid} invalid messages dropped"
+                sys.stdout.write(("\x1b[H\x1b[2J" if tty else "") + text + "\n" + ("" if tty else "\n"))
+                sys.stdout.flush()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sock.close(0)
+    if args.once:
+        text = state.table(time.time_ns(), args.server)
+        if invalid:
+            text += f"\n{invalid} invalid messages dropped"
+        print(text)
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:  # pragma: no cover - a viewer is required
+    raise CliError("choose a viewer: text or web")
