@@ -109,8 +109,8 @@ def load_keys(directory: str | Path) -> Keys:
 
 def generate_keys(directory: str | Path, names: list[str] | tuple[str, ...] = ()) -> list[Path]:
     """Create the server key pair if missing, and a key pair per name in ``names``
-    (each also allowed: its public key copied to ``clients/``). With no names on a new
-    directory: ``glove`` (daemon identity) and ``client`` (allowed). Never overwrites:
+    (each also allowed: its public key copied to ``clients/``). A new directory also gets
+    ``glove`` (the daemons' identity) and ``client`` (allowed). Never overwrites:
     an existing identity raises KeysError. Returns the files written. Secret files are
     made readable by the owner only."""
     import os
@@ -138,9 +138,9 @@ def generate_keys(directory: str | Path, names: list[str] | tuple[str, ...] = ()
 
     if fresh:
         make(SERVER_IDENTITY, allowed=False)
-        if not names:
-            make(DAEMON_IDENTITY, allowed=False)
-            make(CLIENT_IDENTITY, allowed=True)
+        for name, allowed in ((DAEMON_IDENTITY, False), (CLIENT_IDENTITY, True)):
+            if name not in names:
+                make(name, allowed)
     for name in names:
         make(name, allowed=True)
     return written
@@ -227,3 +227,11 @@ def curve_client(sock: Any, keys: Keys, identity: str, server_identity: str = SE
     sock.setsockopt(zmq.CURVE_SECRETKEY, pair.secret)
     sock.setsockopt(zmq.CURVE_PUBLICKEY, pair.public)
     sock.setsockopt(zmq.CURVE_SERVERKEY, server_public)
+
+
+def daemon_identity(keys: Keys, glove: str) -> str:
+    """Identity whose public key the motion server expects from glove ``glove``'s daemon:
+    ``<glove>`` when ``DIR/<glove>.key`` exists (one identity per daemon), else ``glove``."""
+    if (keys.directory / f"{glove}.key").exists() or (keys.directory / f"{glove}.key_secret").exists():
+        return glove
+    return DAEMON_IDENTITY

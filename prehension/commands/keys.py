@@ -19,8 +19,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     gen = sub.add_parser("generate", help="create the server key pair and client key pairs",
                          description="Create DIR/server.key(_secret) if missing and one key pair per --name, "
-                                     "allowed to connect (public key copied to DIR/clients/). A new DIR with no "
-                                     "--name gets the identities 'glove' (a daemon) and 'client' (allowed). "
+                                     "allowed to connect (public key copied to DIR/clients/). A new DIR also gets "
+                                     "the identities 'glove' (the daemons) and 'client' (allowed). "
                                      "Never overwrites a key.")
     gen.add_argument("directory", metavar="DIR")
     gen.add_argument("--name", action="append", default=[], metavar="NAME",
