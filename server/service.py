@@ -26,6 +26,8 @@ import numpy as np
 import zmq
 
 import protocol
+from prehension import security
+from prehension.security import KeysError
 from protocol import ProtocolError
 from server import command_schema as cs
 from server.errors import ServerError
@@ -100,11 +102,15 @@ class MotionServer:
 
     def __init__(self, *, bind_pub: str = "tcp://127.0.0.1:7302", bind_cmd: str = "tcp://127.0.0.1:7303",
                  gloves: dict[str, str] | None = None, rate: float = 60.0, insecure: bool = False,
-                 max_size: int = protocol.DEFAULT_MAX_SIZE, context: zmq.Context | None = None):
+                 max_size: int = protocol.DEFAULT_MAX_SIZE, context: zmq.Context | None = None,
+                 keys: Any = None):
+        """``keys``: a prehension.security.Keys; PUB and ROUTER become CURVE servers that
+        accept only the allowed client keys, and glove SUBs connect as CURVE clients."""
         if not rate > 0:
             raise ServiceError("rate must be > 0")
         for ep in (bind_pub, bind_cmd):
-            check_bind(ep, insecure)
+            check_bind(ep, insecure, keys)
+        self.keys = keys
         self.rate = float(rate)
         self.max_size = max_size
         self.scene = Scene(epoch_ns=time.time_ns())
@@ -120,11 +126,17 @@ class MotionServer:
         self.sub.setsockopt(zmq.RCVHWM, 1000)
         self.sub.setsockopt(zmq.LINGER, 0)
         try:
+            if keys is not None:
+                for sock in (self.pub, self.router):
+                    security.curve_server(sock, keys)
             self.pub.bind(bind_pub)
             self.router.bind(bind_cmd)
         except zmq.ZMQError as exc:
             self.close()
             raise ServiceError(f"cannot bind: {exc}") from None
+        except KeysError as exc:
+            self.close()
+            raise ServiceError(str(exc)) from None
         self.pub_endpoint = self.pub.getsockopt_string(zmq.LAST_ENDPOINT)
         self.cmd_endpoint = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
         self.gloves: dict[str, _Glove] = {}
@@ -234,9 +246,14 @@ class MotionServer:
         if not isinstance(endpoint, str) or "://" not in endpoint:
             raise ServiceError(f"glove {name!r}: bad endpoint {endpoint!r}")
         try:
+            if self.keys is not None:  # options apply to the connections made after them
+                security.curve_client(self.sub, self.keys, security.SERVER_IDENTITY,
+                                      security.daemon_identity(self.keys, name))
             self.sub.connect(endpoint)
         except zmq.ZMQError as exc:
             raise ServiceError(f"glove {name!r}: cannot connect {endpoint}: {exc}") from None
+        except KeysError as exc:
+            raise ServiceError(f"glove {name!r}: {exc}") from None
         self.glove_endpoints[name] = endpoint
         self.gloves.setdefault(name, _Glove(name))
 

@@ -18,7 +18,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                           "publishes model/, posture/, scene and event messages, and takes commands "
                           "(see docs/commands.md). Stop with Ctrl-C or SIGTERM.")
     parser.add_argument("--config", metavar="FILE", help="TOML file with any of the options below "
-                        "(bind_pub, bind_cmd, rate, scenario, insecure, [gloves] name = endpoint)")
+                        "(bind_pub, bind_cmd, rate, scenario, insecure, keys, [gloves] name = endpoint)")
     parser.add_argument("--bind-pub", metavar="ENDPOINT", help="PUB socket (default tcp://127.0.0.1:7302)")
     parser.add_argument("--bind-cmd", metavar="ENDPOINT", help="ROUTER socket for commands (default tcp://127.0.0.1:7303)")
     parser.add_argument("--glove", action="append", default=[], metavar="NAME=ENDPOINT",
@@ -26,6 +26,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML to run at start")
     parser.add_argument("--rate", type=positive_float, help="tick rate in Hz (default 60)")
     parser.add_argument("--insecure", action="store_true", help="allow binding non-loopback addresses without keys")
+    parser.add_argument("--keys", metavar="DIR", help="CurveZMQ keys (prehension keys generate DIR): only "
+                        "DIR/clients/*.key may subscribe or send commands; gloves are reached with "
+                        "DIR/server.key_secret and the daemon's DIR/<glove>.key or DIR/glove.key")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
 
 
@@ -51,6 +54,7 @@ def _settings(args: argparse.Namespace) -> dict:
         "gloves": gloves,
         "insecure": bool(args.insecure or cfg.get("insecure", False)),
         "scenario": args.scenario or cfg.get("scenario"),
+        "keys": args.keys or cfg.get("keys"),
     }
 
 
@@ -70,9 +74,17 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"cannot read {settings['scenario']}: {exc.strerror}") from None
         except ServerError as exc:
             raise CliError(str(exc)) from None
+    keys = None
+    if settings["keys"]:
+        from prehension.security import KeysError, load_keys
+        try:
+            keys = load_keys(settings["keys"])
+        except KeysError as exc:
+            raise CliError(str(exc)) from None
     try:
         service = MotionServer(bind_pub=settings["bind_pub"], bind_cmd=settings["bind_cmd"],
-                               gloves=settings["gloves"], rate=settings["rate"], insecure=settings["insecure"])
+                               gloves=settings["gloves"], rate=settings["rate"], insecure=settings["insecure"],
+                               keys=keys)
     except ServerError as exc:
         raise CliError(str(exc)) from None
     if scenario is not None:
@@ -83,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: service.stop())
     signal.signal(signal.SIGINT, lambda *_: service.stop())
     print(f"motion server: publishing on {service.pub_endpoint}, commands on {service.cmd_endpoint}, "
-          f"{settings['rate']:g} Hz, gloves: {', '.join(f'{k}={v}' for k, v in settings['gloves'].items()) or 'none'}",
+          f"{settings['rate']:g} Hz, {'CURVE keys ' + settings['keys'] if keys else 'no keys'}, gloves: {', '.join(f'{k}={v}' for k, v in settings['gloves'].items()) or 'none'}",
           file=sys.stderr, flush=True)
     service.run()
     return 0
