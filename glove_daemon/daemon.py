@@ -245,8 +245,8 @@ class GloveDaemon:
 
 
 def check_bind(endpoint: str, insecure: bool, keys: str | None = None) -> None:
-    """Refuse to bind a non-loopback address unless ``insecure`` (or, from issue 10,
-    CURVE ``keys``). ``ipc://`` and ``inproc://`` are local. Raises GloveDaemonError."""
+    """Refuse to bind a non-loopback address unless ``insecure`` or CURVE ``keys`` (a
+    keys directory) are given. ``ipc://`` and ``inproc://`` are local. Raises GloveDaemonError."""
     parts = urlsplit(endpoint)
     if parts.scheme in ("ipc", "inproc"):
         return
@@ -260,26 +260,36 @@ def check_bind(endpoint: str, insecure: bool, keys: str | None = None) -> None:
             return
     except ValueError:
         pass  # '*', an interface name or a host name: not provably loopback
+    if keys is not None:
+        return  # make_publisher makes the socket a CURVE server: only allowed keys subscribe
     if insecure:
         log.warning("binding %s without authentication (--insecure): anyone who can reach it may subscribe",
                     endpoint)
         return
-    # Issue 10 plugs CURVE in here: with keys, configure the socket as a CURVE server
-    # and allow the bind.
-    raise GloveDaemonError(f"refusing to bind {endpoint}: not a loopback address and CURVE keys are not "
-                           "supported yet; pass --insecure to publish unauthenticated frames on the network")
+    raise GloveDaemonError(f"refusing to bind {endpoint}: not a loopback address; give --keys DIR (CURVE, "
+                           "see docs/security.md) or --insecure to publish unauthenticated frames on the network")
 
 
-def make_publisher(endpoint: str, sndhwm: int = DEFAULT_SNDHWM) -> tuple[Any, Callable[[list[bytes]], Any]]:
+def make_publisher(endpoint: str, sndhwm: int = DEFAULT_SNDHWM, keys: Any = None,
+                   key_name: str = "glove") -> tuple[Any, Callable[[list[bytes]], Any]]:
     """A bound PUB socket and its send function. SNDHWM bounds each subscriber's queue
     (ZeroMQ drops frames for a subscriber whose queue is full, never blocks the
-    daemon); LINGER 0 so shutdown never waits for slow peers."""
+    daemon); LINGER 0 so shutdown never waits for slow peers. With ``keys`` (a
+    prehension.security.Keys) the socket is a CURVE server with identity ``key_name``
+    that accepts the motion server's key and ``clients/*.key`` only."""
     import zmq
 
     ctx = zmq.Context.instance()
     sock = ctx.socket(zmq.PUB)
     sock.setsockopt(zmq.SNDHWM, sndhwm)
     sock.setsockopt(zmq.LINGER, 0)
+    if keys is not None:
+        from prehension import security
+        try:
+            security.curve_server(sock, keys, identity=key_name, also_allow=(security.SERVER_IDENTITY,))
+        except security.KeysError as exc:
+            sock.close()
+            raise GloveDaemonError(str(exc)) from None
     try:
         sock.bind(endpoint)
     except zmq.ZMQError as exc:

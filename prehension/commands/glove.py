@@ -1,7 +1,8 @@
 """`prehension glove`: the glove daemon, its emulators and calibration capture.
 
     prehension glove --device SPEC [--tracker SPEC] [--name right] [--calibration FILE]
-                     [--bind tcp://127.0.0.1:7301] [--insecure] [--record FILE]
+                     [--bind tcp://127.0.0.1:7301] [--insecure] [--keys DIR [--key-name glove]]
+                     [--record FILE]
     prehension glove emulate 5dt16|5dt5|cyberglove|fastrak|text [--rate HZ] [--link PATH]
     prehension glove calibrate --device SPEC -o FILE [--open-seconds S --closed-seconds S]
 
@@ -34,6 +35,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bind", default="tcp://127.0.0.1:7301", help="PUB endpoint (default %(default)s)")
     parser.add_argument("--insecure", action="store_true",
                         help="allow binding a non-loopback address without CURVE keys")
+    parser.add_argument("--keys", metavar="DIR", help="CurveZMQ keys (docs/security.md): publish as a CURVE "
+                        "server with DIR/<key-name>.key_secret; only DIR/server.key and DIR/clients/*.key "
+                        "may subscribe")
+    parser.add_argument("--key-name", default="glove", metavar="NAME",
+                        help="this daemon's identity in --keys DIR (default glove)")
     parser.add_argument("--record", metavar="FILE", help="also write every published frame to FILE (replay:FILE)")
     parser.add_argument("--sndhwm", type=int, default=8, help="frames queued per subscriber (default 8)")
     parser.add_argument("--tracker-stale", type=positive_float, default=0.25, metavar="S",
@@ -109,6 +115,13 @@ def run_daemon(args: argparse.Namespace) -> int:
     from glove_daemon.calibration import default_calibration, load_calibration
     from glove_daemon.daemon import GloveDaemon, check_bind, make_publisher
 
+    keys = None
+    if args.keys:
+        from prehension.security import KeysError, load_keys
+        try:
+            keys = load_keys(args.keys)
+        except KeysError as exc:
+            raise CliError(str(exc)) from None
     glove = _driver(args.device, "glove")
     tracker = _driver(args.tracker, "tracker") if args.tracker else None
     tracker_profile = tracker.profile if tracker is not None else None
@@ -120,7 +133,7 @@ def run_daemon(args: argparse.Namespace) -> int:
         except GloveDaemonError as exc:
             raise CliError(str(exc)) from None
     try:
-        check_bind(args.bind, args.insecure)
+        check_bind(args.bind, args.insecure, args.keys)
         if args.calibration:
             calibration = load_calibration(args.calibration, glove.profile, tracker_profile)
         else:
@@ -135,7 +148,7 @@ def run_daemon(args: argparse.Namespace) -> int:
             raise CliError(f"cannot write {args.record}: {exc.strerror}") from None
     try:
         try:
-            sock, send = make_publisher(args.bind, args.sndhwm)
+            sock, send = make_publisher(args.bind, args.sndhwm, keys, args.key_name)
         except GloveDaemonError as exc:
             raise CliError(str(exc)) from None
         try:
