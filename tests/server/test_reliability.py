@@ -1,0 +1,240 @@
+"""Reliability against real processes on 127.0.0.1 (issue 10): slow viewers, daemon restarts.
+
+Run with ``-s`` to see the measured figures (they go into docs/reliability.md).
+"""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import msgpack
+import pytest
+import zmq
+
+import protocol
+from tests.conftest import ROOT, cli_env
+
+pytestmark = pytest.mark.e2e
+
+RATE = 60.0
+
+
+def _ports(n: int) -> list[int]:
+    socks = [socket.socket() for _ in range(n)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def _start(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "prehension", *args], env=cli_env(), cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+class _Commands:
+    def __init__(self, ctx: zmq.Context, endpoint: str):
+        self.sock = ctx.socket(zmq.REQ)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.setsockopt(zmq.RCVTIMEO, 20000)
+        self.sock.connect(endpoint)
+        self.n = 0
+
+    def call(self, cmd: str, **args):
+        self.n += 1
+        self.sock.send(protocol.encode_request(protocol.Request(self.n, cmd, args)))
+        reply = protocol.decode_reply(self.sock.recv())
+        assert reply.ok, (cmd, reply.error)
+        return reply.result
+
+
+def _sub(ctx: zmq.Context, endpoint: str, *topics: bytes, rcvhwm: int = 1000) -> zmq.Socket:
+    sock = ctx.socket(zmq.SUB)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.RCVHWM, rcvhwm)
+    for t in topics:
+        sock.setsockopt(zmq.SUBSCRIBE, t)
+    sock.connect(endpoint)
+    return sock
+
+
+def _live_source(frames: list[bytes]) -> dict | None:
+    """The ``source`` of a glove-driven posture (cheap: no full decode), else None."""
+    if not frames[0].startswith(b"posture/"):
+        return None
+    src = msgpack.unpackb(frames[1], raw=False).get("source")
+    return src if src and src.get("glove") == "right" else None
+
+
+def _drain_newest(sock: zmq.Socket, limit: int = 100_000) -> tuple[int, dict | None, int]:
+    """What a viewer should do: read everything queued, keep the newest live posture.
+    Returns (messages read, newest live source, its glove capture time, ns)."""
+    n, newest, newest_t = 0, None, 0
+    for _ in range(limit):
+        try:
+            frames = sock.recv_multipart(zmq.NOBLOCK)
+        except zmq.Again:
+            break
+        n += 1
+        src = _live_source(frames)
+        if src is not None:
+            newest = src
+            newest_t = int(src["t_capture_ns"])  # the glove's wall clock (posture t_ns is scene time)
+    return n, newest, newest_t
+
+
+@pytest.fixture
+def live_server():
+    """server + sim glove daemon 'right' (60 Hz) driving ann's right hand."""
+    glove_port, pub_port, cmd_port = _ports(3)
+    ep = {"glove": f"tcp://127.0.0.1:{glove_port}", "pub": f"tcp://127.0.0.1:{pub_port}",
+          "cmd": f"tcp://127.0.0.1:{cmd_port}"}
+    procs = {"glove": _start("glove", "--device", f"sim:?rate={RATE:g}", "--name", "right", "--bind", ep["glove"],
+                             "--log-level", "warning"),
+             "server": _start("server", "--bind-pub", ep["pub"], "--bind-cmd", ep["cmd"], "--rate", f"{RATE:g}",
+                              "--glove", f"right={ep['glove']}", "--log-level", "warning")}
+    ctx = zmq.Context()
+    try:
+        cmds = _Commands(ctx, ep["cmd"])
+        cmds.call("add_actor", name="ann")
+        cmds.call("attach_glove", actor="ann", side="right", glove="right")
+        yield {"ep": ep, "procs": procs, "ctx": ctx, "cmds": cmds}
+    finally:
+        ctx.destroy(0)
+        for p in procs.values():
+            _stop(p)
+
+
+def _wait_live(sock: zmq.Socket, seconds: float) -> dict:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if sock.poll(50):
+            src = _live_source(sock.recv_multipart())
+            if src is not None:
+                return src
+    raise AssertionError(f"no live posture within {seconds} s")
+
+
+def test_slow_and_stalled_viewers_never_slow_the_others(live_server):
+    ctx, ep, cmds = live_server["ctx"], live_server["ep"], live_server["cmds"]
+    fast = _sub(ctx, ep["pub"], b"posture/")
+    slow = _sub(ctx, ep["pub"], b"posture/", b"scene", b"model/")
+    stalled = _sub(ctx, ep["pub"], b"")  # subscribes to everything, never reads
+    _wait_live(fast, 10.0)
+    before = cmds.call("stats")
+    fast_t, fast_seq = [], []
+    slow_reads = []
+    t_end = time.monotonic() + 4.0
+    next_slow = time.monotonic() + 0.4
+    while time.monotonic() < t_end:
+        if fast.poll(10):
+            while True:
+                try:
+                    src = _live_source(fast.recv_multipart(zmq.NOBLOCK))
+                except zmq.Again:
+                    break
+                if src is not None:
+                    fast_t.append(time.monotonic())
+                    fast_seq.append(src["seq"])
+        if time.monotonic() >= next_slow:  # a viewer busy 0.4 s per frame it draws
+            n, newest, newest_t = _drain_newest(slow)
+            if newest is not None:
+                slow_reads.append((n, (time.time_ns() - newest_t) / 1e6, fast_seq[-1] - newest["seq"]))
+            next_slow = time.monotonic() + 0.4
+    after = cmds.call("stats")
+    fast_rate = (len(fast_t) - 1) / (fast_t[-1] - fast_t[0])
+    skipped = sum(max(0, b - a - 1) for a, b in zip(fast_seq, fast_seq[1:]))
+    ages = [age for _, age, _ in slow_reads]
+    behind = [lag for _, _, lag in slow_reads]
+    # the stalled viewer, finally draining, also lands on a fresh posture, not a backlog
+    n_stalled, newest, newest_t = _drain_newest(stalled)
+    stalled_age_ms = (time.time_ns() - newest_t) / 1e6
+    print(f"\nfast viewer {fast_rate:.1f} Hz ({skipped} glove frames skipped); server tick "
+          f"{after['tick_rate_hz']:.1f} Hz; slow viewer: {len(slow_reads)} reads, newest posture age "
+          f"max {max(ages):.0f} ms, at most {max(behind)} frames behind the fast one; stalled viewer drained "
+          f"{n_stalled} messages, newest {stalled_age_ms:.0f} ms old")
+    assert fast_rate >= 0.9 * RATE
+    assert after["tick_rate_hz"] >= 0.9 * RATE
+    assert after["frames_in"] - before["frames_in"] >= 0.9 * RATE * 4.0 * 0.9
+    assert len(slow_reads) >= 5
+    assert max(behind) <= 3  # the slow viewer's newest is (nearly) the fast viewer's newest
+    assert max(ages) < 250.0
+    assert newest is not None and stalled_age_ms < 250.0
+    assert all(p.poll() is None for p in live_server["procs"].values())
+
+
+def test_daemon_killed_and_restarted(live_server):
+    ctx, ep, procs = live_server["ctx"], live_server["ep"], live_server["procs"]
+    cmds = live_server["cmds"]
+    viewer = _sub(ctx, ep["pub"], b"posture/", b"event")
+    _wait_live(viewer, 10.0)
+    old_session = cmds.call("describe")["gloves"]["right"]["session"]
+    time.sleep(0.3)
+    _drain_newest(viewer)
+    procs["glove"].send_signal(signal.SIGKILL)
+    procs["glove"].wait()
+    t_kill = time.monotonic()
+    last_live = t_kill
+    stale = None
+    while time.monotonic() < t_kill + 3.0 and stale is None:
+        if viewer.poll(20):
+            frames = viewer.recv_multipart()
+            if _live_source(frames) is not None:
+                last_live = time.monotonic()
+            elif frames[0] == b"event":
+                msg = protocol.decode(frames)
+                if msg.kind == "glove_stale" and msg.details["glove"] == "right":
+                    stale = (time.monotonic(), float(msg.details["silent_s"]))
+    assert stale is not None, "no glove_stale within 3 s of kill -9"
+    stale_after_kill = stale[0] - t_kill
+    assert stale[1] <= 0.5 + 3 / RATE  # the server's own measure of silence when it said so
+    assert stale_after_kill < 1.0
+    assert cmds.call("describe")["gloves"]["right"]["stale"] is True
+
+    t_restart = time.monotonic()
+    procs["glove"] = _start("glove", "--device", f"sim:?rate={RATE:g}", "--name", "right", "--bind", ep["glove"],
+                            "--log-level", "warning")
+    connected, resumed = None, None
+    while time.monotonic() < t_restart + 10.0 and resumed is None:
+        if viewer.poll(20):
+            frames = viewer.recv_multipart()
+            src = _live_source(frames)
+            if frames[0] == b"event":
+                msg = protocol.decode(frames)
+                if msg.kind == "glove_connected" and msg.details["glove"] == "right":
+                    connected = msg.details["session"]
+            elif src is not None and connected is not None:
+                resumed = (time.monotonic(), src)
+    assert connected is not None and connected != old_session
+    assert resumed is not None, "postures did not resume on the new session"
+    assert resumed[1]["seq"] < 2 * RATE  # seq restarted with the new session
+    described = cmds.call("describe")["gloves"]["right"]
+    assert described["session"] == connected and described["stale"] is False
+    live = 0
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        if viewer.poll(20) and _live_source(viewer.recv_multipart()) is not None:
+            live += 1
+    print(f"\nkill -9: stale event {stale_after_kill * 1000:.0f} ms after the kill (server measured "
+          f"{stale[1] * 1000:.0f} ms of silence; last live posture {(last_live - t_kill) * 1000:.0f} ms after kill); "
+          f"restart: live postures again {(resumed[0] - t_restart) * 1000:.0f} ms after starting the daemon "
+          f"(process start included), then {live} in 1 s")
+    assert live >= 0.8 * RATE
+    assert procs["server"].poll() is None
+
