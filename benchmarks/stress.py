@@ -381,6 +381,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sub", type=int, default=60000, help="malformed messages to the glove SUB (default 60000)")
     ap.add_argument("--router", type=int, default=42000, help="malformed requests to the ROUTER (default 42000)")
     ap.add_argument("--burst", type=int, default=400, help="messages per paced burst (default 400)")
+    ap.add_argument("--pause", type=float, default=0.02,
+                    help="seconds between bursts, once the last is counted (default 0.02)")
     ap.add_argument("--seed", type=int, default=10)
     ap.add_argument("--json", action="store_true", help="print the figures as JSON too")
     args = ap.parse_args(argv)
@@ -451,6 +453,8 @@ def main(argv: list[str] | None = None) -> int:
             if got < sent:
                 sub_lost = sent - got
                 break
+            time.sleep(args.pause)
+        t_sub1 = time.monotonic()
 
         # 2. the ROUTER, in paced bursts, every reply read
         dealer = ctx.socket(zmq.DEALER)
@@ -483,10 +487,13 @@ def main(argv: list[str] | None = None) -> int:
                         replies[reply.error.code] += 1
             if received < n:
                 break
+            time.sleep(args.pause)
         t_flood1 = time.monotonic()
         stop_serial.set()
         serial.done.wait(5.0)
         flood_rate, flood_gap, flood_skip = monitor.rate(t_flood0, t_flood1)
+        sub_phase = monitor.rate(t_flood0, t_sub1)
+        router_phase = monitor.rate(t_sub1, t_flood1)
 
         stats = cmds.call("stats")
         scene = cmds.call("describe")
@@ -499,6 +506,10 @@ def main(argv: list[str] | None = None) -> int:
                    "baseline_rate_hz": base_rate, "flood_rate_hz": flood_rate, "flood_max_gap_s": flood_gap,
                    "flood_glove_frames_skipped": flood_skip, "baseline_glove_frames_skipped": base_skip,
                    "flood_seconds": t_flood1 - t_flood0, "stale_events": monitor.stale,
+                   "sub_phase": {"seconds": t_sub1 - t_flood0, "rate_hz": sub_phase[0], "max_gap_s": sub_phase[1],
+                                 "skipped": sub_phase[2]},
+                   "router_phase": {"seconds": t_flood1 - t_sub1, "rate_hz": router_phase[0],
+                                    "max_gap_s": router_phase[1], "skipped": router_phase[2]},
                    "serial": {"injections": serial.injections, "bytes": serial.injected_bytes,
                               "reports_written": serial.reports, "frames_published": serial.frames_in_window,
                               "emulator_dropped": serial.emulator_dropped, "error": serial.error}}
@@ -569,6 +580,12 @@ def main(argv: list[str] | None = None) -> int:
               f"{figures['flood_seconds']:.1f} s of flood, largest gap {figures['flood_max_gap_s'] * 1000:.0f} ms, "
               f"glove frames coalesced {figures['flood_glove_frames_skipped']} (before: "
               f"{figures['baseline_glove_frames_skipped']})")
+        for phase in ("sub_phase", "router_phase"):
+            f = figures[phase]
+            sent_n = figures["sub_sent"] if phase == "sub_phase" else figures["router_sent"]
+            print(f"  {phase.split('_')[0]:6s} flood: {sent_n / f['seconds']:.0f} messages/s for {f['seconds']:.1f} s, "
+                  f"live postures {f['rate_hz']:.1f} Hz, largest gap {f['max_gap_s'] * 1000:.0f} ms, "
+                  f"glove frames coalesced {f['skipped']}")
     print()
     failed = 0
     for name, ok, detail in checks:
