@@ -265,7 +265,7 @@ class PostureMonitor(threading.Thread):
         self.sock.connect(endpoint)
         self.stop = stop
         self.live: list[tuple[float, int]] = []
-        self.stale: list[dict] = []
+        self.stale: list[dict] = []  # {"t": monotonic s, "glove", "silent_s"}
 
     def run(self) -> None:
         while not self.stop.is_set():
@@ -279,7 +279,7 @@ class PostureMonitor(threading.Thread):
                 if frames[0] == b"event":
                     msg = protocol.decode(frames)
                     if msg.kind == "glove_stale":
-                        self.stale.append(dict(msg.details))
+                        self.stale.append({"t": time.monotonic(), **dict(msg.details)})
                     continue
                 # A posture is large; unpack only its source to keep up at any rate.
                 src = msgpack.unpackb(frames[1], raw=False).get("source")
@@ -416,6 +416,7 @@ def main(argv: list[str] | None = None) -> int:
     checks: list[tuple[str, bool, str]] = []
     rows: list[tuple[str, str, int, str]] = []
     figures: dict = {}
+    monitor = None
     try:
         cmds = Commands(ctx, ep["cmd"])
         cmds.call("ping")
@@ -423,7 +424,7 @@ def main(argv: list[str] | None = None) -> int:
         cmds.call("attach_glove", actor="ann", side="right", glove="right")
         monitor = PostureMonitor(ctx, ep["pub"], stop_monitor)
         monitor.start()
-        serial = SerialGarbage(emulator, ctx, ep["left"], rng, stop_serial)
+        serial = SerialGarbage(emulator, ctx, ep["left"], random.Random(args.seed + 1), stop_serial)
         end = time.monotonic() + 10
         while len(monitor.live) < 30 and time.monotonic() < end:
             time.sleep(0.05)
@@ -514,6 +515,8 @@ def main(argv: list[str] | None = None) -> int:
                               "reports_written": serial.reports, "frames_published": serial.frames_in_window,
                               "emulator_dropped": serial.emulator_dropped, "error": serial.error}}
         n_semantic = fam_cmd["invalid commands"]
+        # only while it matters: stopping the processes at the end makes the glove go stale
+        right_stale = [e for e in monitor.stale if e.get("glove") == "right" and t_base0 <= e["t"] <= t_flood1]
         checks += [
             (f"{args.sub} malformed to SUB, {args.router} to ROUTER sent", sent == args.sub and sent_cmd == args.router,
              f"{sent}, {sent_cmd} (time limit {TIME_LIMIT_S:g} s)"),
@@ -529,8 +532,8 @@ def main(argv: list[str] | None = None) -> int:
              f"actors {list(scene['actors'])}, objects {list(scene['objects'])}"),
             ("live postures keep >= 90% of their rate", base_rate > 0 and flood_rate >= 0.9 * base_rate,
              f"{flood_rate:.1f} Hz during vs {base_rate:.1f} Hz before"),
-            ("no glove_stale for the sim glove", not [s for s in monitor.stale if s.get("glove") == "right"],
-             f"{len(monitor.stale)} stale events (any glove)"),
+            ("no glove_stale for the sim glove", not right_stale,
+             f"{len(right_stale)} from the baseline to the end of the flood"),
             ("serial: every report written was published", serial.error is None and serial.reports > 0
              and serial.frames_in_window == serial.reports - serial.emulator_dropped,
              f"{serial.frames_in_window} of {serial.reports} (emulator pty overflow {serial.emulator_dropped})"
@@ -548,6 +551,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         stop_monitor.set()
         stop_serial.set()
+        if monitor is not None:
+            monitor.join(timeout=2.0)
         alive = {p.role: p.poll() is None for p in procs}
         outs = {}
         for p in procs:
