@@ -119,7 +119,7 @@ def test_give_between_actors_shares_then_passes(scene):
     s.apply(P("add_actor", name="alice"))
     s.apply(P("add_actor", name="bob", position=[0.92, 0, 0], yaw=180))
     s.apply(P("add_object", name="bottle", shape="frustum",
-              params={"bottom_radius": 0.045, "top_radius": 0.02, "height": 0.32}, position=[0.42, 0, 1.1]))
+              params={"bottom_radius": 0.04, "top_radius": 0.02, "height": 0.32}, position=[0.42, 0, 1.1]))
     s.apply(P("grasp", actor="alice", object="bottle", hands="right", duration=0.6))
     run(s, 1.0)
     s.apply(P("give", **{"from": "alice", "to": "bob", "object": "bottle", "duration": 0.6}))
@@ -243,7 +243,7 @@ def test_random_command_sequences_only_raise_scene_errors():
     s.apply(P("add_actor", name="alice"))
     s.apply(P("add_actor", name="bob", position=[0.9, 0, 0], yaw=180))
     s.apply(P("add_object", name="bottle", shape="frustum",
-              params={"bottom_radius": 0.045, "top_radius": 0.02, "height": 0.32}, position=[0.42, 0, 1.1]))
+              params={"bottom_radius": 0.04, "top_radius": 0.02, "height": 0.32}, position=[0.42, 0, 1.1]))
     s.apply(P("add_object", name="box", shape="cube", params={"size": 0.3}, position=[0.45, 0.5, 1.0]))
     actors, things = ["alice", "bob", "carol"], ["bottle", "box", "bob.head", "alice.r_forearm", "ghost"]
     codes = set()
