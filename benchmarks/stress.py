@@ -33,6 +33,7 @@ import argparse
 import collections
 import json
 import math
+import os
 import random
 import re
 import signal
@@ -117,8 +118,14 @@ def _huge_lengths(rng, base):
     tail = rng.randbytes(rng.randint(0, 40))
     if rng.random() < 0.5:
         return header + tail  # a top-level container or string claiming ~4 GB
-    m = _pack(base(rng))  # a real map whose last value claims ~4 GB: replace it
-    return b"\x81\xa6values" + header + tail if m else header
+    return _with_extra_key(base(rng), "values" if rng.random() < 0.5 else "id", header + tail)
+
+
+def _with_extra_key(m: dict, key: str, raw_value: bytes) -> bytes:
+    """A real map, ``key`` removed then appended with a hand-made msgpack value."""
+    packed = _pack({k: v for k, v in m.items() if k != key})
+    assert 0x80 <= packed[0] < 0x8F  # a fixmap: one more key still fits its header
+    return bytes([packed[0] + 1]) + packed[1:] + _pack(key) + raw_value
 
 
 def _deep_nesting(rng, base):
@@ -127,10 +134,7 @@ def _deep_nesting(rng, base):
     if rng.random() < 0.5:
         return nest
     m = base(rng)
-    key = "values" if m["type"] == "hand" else "id"
-    packed = _pack({k: v for k, v in m.items() if k != key})
-    # one more key: bump the map count (fixmap, fewer than 16 keys), append key + nest
-    return bytes([packed[0] + 1]) + packed[1:] + _pack(key) + nest
+    return _with_extra_key(m, "values" if m["type"] == "hand" else rng.choice(["id", "position"]), nest)
 
 
 def _unknown_version(rng, base):
@@ -227,7 +231,7 @@ def free_ports(n: int) -> list[int]:
 
 
 def start(name: str, *args: str) -> subprocess.Popen:
-    env = dict(__import__("os").environ)
+    env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + ":" + env.get("PYTHONPATH", "")
     proc = subprocess.Popen([sys.executable, "-m", "prehension", *args], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -530,6 +534,8 @@ def main(argv: list[str] | None = None) -> int:
              f"{sum(replies.values())} refusals, {ok_replies} ok, for {sent_cmd} requests"),
             ("scene unchanged", list(scene["actors"]) == ["ann"] and list(scene["objects"]) == [],
              f"actors {list(scene['actors'])}, objects {list(scene['objects'])}"),
+            (f"baseline: live postures >= 90% of the glove's {GLOVE_RATE:g} Hz before the flood (machine quiet enough)",
+             base_rate >= 0.9 * GLOVE_RATE, f"{base_rate:.1f} Hz"),
             ("live postures keep >= 90% of their rate", base_rate > 0 and flood_rate >= 0.9 * base_rate,
              f"{flood_rate:.1f} Hz during vs {base_rate:.1f} Hz before"),
             ("no glove_stale for the sim glove", not right_stale,
@@ -547,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(("ROUTER", family, fam_cmd[family], "0 (all refused)"))
         rows.append(("serial 5DT-16", "garbage between reports", serial.injected_bytes,
                      f"{serial.reports - serial.frames_in_window} of {serial.reports} reports"))
-        figures["n_semantic"] = n_semantic
+        figures["invalid_commands"] = n_semantic
     finally:
         stop_monitor.set()
         stop_serial.set()
