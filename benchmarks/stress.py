@@ -23,7 +23,8 @@ Checks (exit 0 when all pass, 1 otherwise): all processes keep running and exit 
 on SIGTERM; the server's ``stats.drops`` equal, reason by reason, what was sent, and
 ``drops_total`` their sum; every malformed request got one refusal; the scene did not
 change; the sim glove's postures (``source.glove == "right"``) kept arriving at
->= 90 % of their rate before the flood, with no ``glove_stale`` for it; the serial
+>= 90 % of their rate before the flood (itself >= 90 % of 60 Hz, else the machine is
+too busy to tell), with no ``glove_stale`` for it; the serial
 daemon published every report the emulator wrote (garbage never cost a report).
 """
 
