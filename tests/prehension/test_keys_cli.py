@@ -132,6 +132,14 @@ def test_server_and_daemon_with_keys(tmp_path):
             sub.setsockopt(zmq.SUBSCRIBE, b"")
             sub.connect(pub_ep)
             subs[name] = sub
+        at_daemon = {}  # straight to the daemon's PUB: it allows clients/*.key and the server
+        for name in ("viewer", "rogue"):
+            sub = contexts[name].socket(zmq.SUB)
+            sub.setsockopt(zmq.LINGER, 0)
+            curve_client(sub, keys, name, server_identity="glove")
+            sub.setsockopt(zmq.SUBSCRIBE, b"hand/")
+            sub.connect(glove_ep)
+            at_daemon[name] = sub
         viewer = _Requester(contexts["viewer"], keys, "viewer", cmd_ep)
         assert viewer.call("ping").ok
         assert viewer.call("add_actor", name="ann").ok
@@ -148,6 +156,12 @@ def test_server_and_daemon_with_keys(tmp_path):
             time.sleep(0.01)
         assert live >= 20, seen
         assert seen["rogue"] == 0 and seen["plain"] == 0
+        hands = {name: 0 for name in at_daemon}
+        for name, sub in at_daemon.items():
+            while sub.poll(0):
+                assert isinstance(protocol.decode(sub.recv_multipart()), protocol.Hand)
+                hands[name] += 1
+        assert hands["viewer"] >= 10 and hands["rogue"] == 0, hands
         assert rogue_cmd.reply(0.3) is None
         described = viewer.call("describe").result
         assert list(described["actors"]) == ["ann"]  # the rogue's add_actor never took effect
