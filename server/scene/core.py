@@ -21,6 +21,7 @@ from server.motion import JointTrajectory
 from server.objects import MeshObject, SolidObject, make_object
 from server.scene import live
 from server.scene.actors import Actor, BodyPart, SceneError, SceneEvent, base_pose, head_mesh, palm_frustum_params
+from server.proximity import sphere_query
 from server.sensors import ClosingHand, close_hands
 from server.strategies import STRATEGIES as _STRATEGIES, get_strategy, preshape
 
@@ -238,6 +239,53 @@ class Scene:
         self._changed = True
         return {"phase": hand.phase, "ik_success": result.success, "position_error_m": result.position_error,
                 "active": [a.model.sensor_names[i] for i in (hand.active if hand.active is not None else [])]}
+
+    def live_hold(self, actor: str, side: str, release: bool = False) -> str | None:
+        """A live (glove-driven) hand takes hold of what its sensors grasp, or lets go.
+
+        In ``contact``, when the hand's active sensors touch one object with the thumb
+        (or the palm) opposed by at least one finger and three contacts in all, the
+        hand holds it: the object then follows the hand (``grasped`` event, source
+        ``live``). When ``release`` (the glove opened past the service's threshold) a
+        holding live hand lets go (``released``). Returns the object's name on a change.
+        """
+        a = self._actor(actor)
+        hand = a.hands[side]
+        if release:
+            if hand.phase != "holding" or hand.live is False:
+                return None
+            name = hand.object
+            holders = self.held_by.get(name, [])
+            if (a.name, side) in holders:
+                holders.remove((a.name, side))
+            hand.phase, hand.object, hand.relative = "approach", None, None
+            self._event("released", {"actor": a.name, "object": name, "hands": [side], "source": "live"})
+            self._changed = True
+            return name
+        if hand.phase != "contact" or hand.active is None or not len(hand.active):
+            return None
+        idx = np.asarray(hand.active, int)
+        centres, radii = a.spheres[idx, :3], a.spheres[idx, 3]
+        names = [a.model.sensor_names[i][2:] for i in idx]
+        fingers = np.array([n.split("_", 1)[0] for n in names])
+        for name, obj in self.objects.items():
+            if any(h[0] == a.name and h[1] == side for h in self.held_by.get(name, [])):
+                continue
+            near = sphere_query(obj, centres, radii, live.TOUCH if hasattr(live, "TOUCH") else 1e-3)[0] - radii <= 1e-3
+            if near.sum() < 3:
+                continue
+            touched = set(fingers[near])
+            if not (touched & {"thumb", "palm"}) or not (touched - {"thumb", "palm"}):
+                continue
+            hand.phase, hand.object = "holding", name
+            hand.relative = np.linalg.inv(a.hand_center(side)) @ obj.pose
+            hand.live = True
+            self.held_by.setdefault(name, []).append((a.name, side))
+            self._event("grasped", {"actor": a.name, "object": name, "hands": [side], "source": "live",
+                                    "contacts": int(near.sum())})
+            self._changed = True
+            return name
+        return None
 
     def idle(self) -> bool:
         """True when no action is running (every hand idle, holding or live)."""
