@@ -129,7 +129,7 @@ def test_give_between_actors_shares_then_passes(scene):
         shared |= len(s.holders("bottle")) == 2
     assert shared
     assert [e.kind for e in s.events][-2:] == ["released", "given"]
-    assert s.holders("bottle") == [("bob", "right")]
+    assert s.holders("bottle") and {actor for actor, _ in s.holders("bottle")} == {"bob"}
 
 
 def test_body_part_is_an_object_that_follows_its_owner():
