@@ -171,6 +171,7 @@ class MotionServer:
         poller.register(self.sub, zmq.POLLIN)
         period = 1.0 / self.rate
         next_tick = time.monotonic()
+        last_tick = 0.0
         end = None if duration is None else time.monotonic() + duration
         try:
             while not self._stopping and (end is None or time.monotonic() < end):
@@ -182,7 +183,10 @@ class MotionServer:
                     self._drain_gloves()
                 now = time.monotonic()
                 if now >= next_tick:
-                    self.tick(period)
+                    # the scene advances by the wall time since the last tick (at most 4
+                    # periods), so scene time keeps pace with the world when ticks run late
+                    self.tick(min(now - last_tick, 4 * period) if last_tick else period)
+                    last_tick = now
                     next_tick += period
                     if now - next_tick > 5 * period:  # fell behind: do not try to catch up
                         self.counts["ticks_skipped"] += int((now - next_tick) / period)
@@ -218,10 +222,11 @@ class MotionServer:
                 self._last_model[name] = now
         for gone in set(self._last_model) - set(self.scene.actor_names()):
             del self._last_model[gone]
+        t_ns = time.time_ns()  # messages carry the wall clock: latency is traced across hosts
         if self.scene.take_changed() or now - self._last_scene >= SCENE_EVERY_S:
-            self._send(self.scene.scene_message())
+            self._send(self.scene.scene_message(t_ns))
             self._last_scene = now
-        for posture in self.scene.posture_messages():
+        for posture in self.scene.posture_messages(t_ns):
             self._send(posture)
 
     def _event(self, event: protocol.Event) -> None:
@@ -303,13 +308,13 @@ class MotionServer:
             self.drops["glove_drive_error"] += 1
             self._limit.warn("drive", "glove %s cannot drive %s/%s: %s", msg.glove, actor, side, exc)
             return
-        posture = self.scene.posture_message(actor)
+        posture = self.scene.posture_message(actor, time.time_ns())
         posture = dataclasses.replace(posture, source=protocol.SourceFrame(msg.glove, msg.seq, msg.t_capture_ns))
         self._send(posture)
         for event in self.scene.drain_events():
             self._send(event)
         if self.scene.take_changed():
-            self._send(self.scene.scene_message())
+            self._send(self.scene.scene_message(time.time_ns()))
         self.latency_ns.append(time.time_ns() - msg.t_capture_ns)
 
     def _live_hold(self, actor: str, side: str, openness: float) -> None:

@@ -79,6 +79,7 @@ class HandTimeline:
     home: np.ndarray | None = None  # (11,) arm degrees before the grasp
     pre: np.ndarray | None = None  # (11,) arm degrees at the pre-grasp pose (retreat path)
     reserved: bool = False  # a job will use this hand later (handshake)
+    live: bool = False  # holding because a glove-driven hand closed on the object
 
     def busy(self) -> bool:
         return self.reserved or self.phase not in ("idle", "holding", "approach", "contact")

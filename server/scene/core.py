@@ -112,6 +112,9 @@ class _SequenceJob:
 # -- the scene -------------------------------------------------------------------------------
 
 
+#: A live hand's sensor counts as touching an object within this gap (metres).
+LIVE_TOUCH = 1e-3
+
 class Scene:
     """Actors, objects and hands, advanced by :meth:`step`.
 
@@ -240,7 +243,7 @@ class Scene:
         return {"phase": hand.phase, "ik_success": result.success, "position_error_m": result.position_error,
                 "active": [a.model.sensor_names[i] for i in (hand.active if hand.active is not None else [])]}
 
-    def live_hold(self, actor: str, side: str, release: bool = False) -> str | None:
+    def live_hold(self, actor: str, side: str, release: bool = False) -> str | None:  # noqa: C901
         """A live (glove-driven) hand takes hold of what its sensors grasp, or lets go.
 
         In ``contact``, when the hand's active sensors touch one object with the thumb
@@ -252,13 +255,13 @@ class Scene:
         a = self._actor(actor)
         hand = a.hands[side]
         if release:
-            if hand.phase != "holding" or hand.live is False:
+            if hand.phase != "holding" or not hand.live:
                 return None
             name = hand.object
             holders = self.held_by.get(name, [])
             if (a.name, side) in holders:
                 holders.remove((a.name, side))
-            hand.phase, hand.object, hand.relative = "approach", None, None
+            hand.phase, hand.object, hand.relative, hand.live = "approach", None, None, False
             self._event("released", {"actor": a.name, "object": name, "hands": [side], "source": "live"})
             self._changed = True
             return name
@@ -271,7 +274,7 @@ class Scene:
         for name, obj in self.objects.items():
             if any(h[0] == a.name and h[1] == side for h in self.held_by.get(name, [])):
                 continue
-            near = sphere_query(obj, centres, radii, live.TOUCH if hasattr(live, "TOUCH") else 1e-3)[0] - radii <= 1e-3
+            near = sphere_query(obj, centres, radii, LIVE_TOUCH)[0] - radii <= LIVE_TOUCH
             if near.sum() < 3:
                 continue
             touched = set(fingers[near])
