@@ -114,6 +114,8 @@ class _SequenceJob:
 
 #: A live hand's sensor counts as touching an object within this gap (metres).
 LIVE_TOUCH = 1e-3
+#: Contacts a live hand needs on one object to hold it (thumb or palm against a finger).
+LIVE_MIN_CONTACTS = 2
 
 class Scene:
     """Actors, objects and hands, advanced by :meth:`step`.
@@ -247,7 +249,7 @@ class Scene:
         """A live (glove-driven) hand takes hold of what its sensors grasp, or lets go.
 
         In ``contact``, when the hand's active sensors touch one object with the thumb
-        (or the palm) opposed by at least one finger and three contacts in all, the
+        (or the palm) opposed by at least one finger (two contacts at least), the
         hand holds it: the object then follows the hand (``grasped`` event, source
         ``live``). When ``release`` (the glove opened past the service's threshold) a
         holding live hand lets go (``released``). Returns the object's name on a change.
@@ -275,7 +277,7 @@ class Scene:
             if any(h[0] == a.name and h[1] == side for h in self.held_by.get(name, [])):
                 continue
             near = sphere_query(obj, centres, radii, LIVE_TOUCH)[0] - radii <= LIVE_TOUCH
-            if near.sum() < 3:
+            if near.sum() < LIVE_MIN_CONTACTS:
                 continue
             touched = set(fingers[near])
             if not (touched & {"thumb", "palm"}) or not (touched - {"thumb", "palm"}):

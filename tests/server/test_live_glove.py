@@ -23,17 +23,27 @@ def start(*argv, stdout=subprocess.DEVNULL):
                             stderr=subprocess.DEVNULL, text=True)
 
 
-def emulate(device, *extra):
-    proc = start("glove", "emulate", device, "--period", "3", *extra, stdout=subprocess.PIPE)
-    path = None
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline().strip()
-        if line.startswith("/dev/"):
-            path = line
-            break
-    assert path, f"{device} emulator printed no pty"
-    return proc, path
+#: The emulators' scripted reach-grasp-release cycle. Each emulator plays it from its own
+#: start, so the glove's fingers and the tracker's palm are out of phase by the difference
+#: of their start times: a long cycle keeps that offset small beside the grasp window.
+PERIOD = 6.0
+
+
+def emulate(*devices):
+    """Start one emulator per device at once; return [(process, pty path)]."""
+    procs = [start("glove", "emulate", d, "--period", str(PERIOD), stdout=subprocess.PIPE) for d in devices]
+    out = []
+    for device, proc in zip(devices, procs):
+        path = None
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline().strip()
+            if line.startswith("/dev/"):
+                path = line
+                break
+        assert path, f"{device} emulator printed no pty"
+        out.append((proc, path))
+    return out
 
 
 def stop(*procs):
@@ -70,8 +80,7 @@ def watch(socks, seconds, until=None):
 def test_glove_and_tracker_drive_a_live_grasp_and_survive_a_daemon_restart():
     glove_port, pub_port, cmd_port = free_ports(3)
     glove_ep = f"tcp://127.0.0.1:{glove_port}"
-    g_emu, g_pty = emulate("5dt16")
-    t_emu, t_pty = emulate("fastrak")
+    (g_emu, g_pty), (t_emu, t_pty) = emulate("5dt16", "fastrak")
     daemon_args = ("glove", "--device", f"5dt16:{g_pty}", "--tracker", f"fastrak:{t_pty}", "--name", "right",
                    "--bind", glove_ep)
     daemon = start(*daemon_args)
@@ -98,7 +107,7 @@ def test_glove_and_tracker_drive_a_live_grasp_and_survive_a_daemon_restart():
             kinds = [k for k, _ in x["events"]]
             return "grasped" in kinds and "released" in kinds
 
-        seen = watch(subs, 20, full_cycle)
+        seen = watch(subs, 3 * PERIOD, full_cycle)
         for x in seen:  # both subscribers saw the reach, the grasp and the release
             assert "approach" in x["phases"] and "holding" in x["phases"], set(x["phases"])
             kinds = [k for k, _ in x["events"]]
