@@ -60,3 +60,37 @@ def free_tcp_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def free_ports(n: int) -> list[int]:
+    """n TCP ports on 127.0.0.1 that were free a moment ago (all held open while choosing)."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for sock in socks:
+            sock.bind(("127.0.0.1", 0))
+        return [sock.getsockname()[1] for sock in socks]
+    finally:
+        for sock in socks:
+            sock.close()
+
+
+class CommandClient:
+    """A REQ client of the motion server's command socket (real ZeroMQ, bounded waits)."""
+
+    def __init__(self, ctx, endpoint: str, timeout_ms: int = 30000):
+        import zmq
+
+        self.sock = ctx.socket(zmq.REQ)
+        self.sock.setsockopt(zmq.RCVTIMEO, timeout_ms)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.connect(endpoint)
+        self.n = 0
+
+    def call(self, cmd: str, **args):
+        import protocol
+
+        self.n += 1
+        self.sock.send(protocol.encode_request(protocol.Request(self.n, cmd, args)))
+        reply = protocol.decode_reply(self.sock.recv())
+        assert reply.id == self.n
+        return reply

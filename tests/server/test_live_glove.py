@@ -12,8 +12,7 @@ import pytest
 import zmq
 
 import protocol
-from tests.conftest import ROOT, cli_env
-from tests.server.test_service import Client, free_ports
+from tests.conftest import ROOT, CommandClient as Client, cli_env, free_ports
 
 pytestmark = pytest.mark.e2e
 

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -14,35 +12,9 @@ import pytest
 import zmq
 
 import protocol
-from tests.conftest import ROOT, cli_env
+from tests.conftest import ROOT, CommandClient as Client, cli_env, free_ports
 
 pytestmark = pytest.mark.e2e
-
-
-def free_ports(n):
-    socks = [socket.socket() for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
-class Client:
-    def __init__(self, ctx, endpoint):
-        self.sock = ctx.socket(zmq.REQ)
-        self.sock.setsockopt(zmq.RCVTIMEO, 30000)
-        self.sock.setsockopt(zmq.LINGER, 0)
-        self.sock.connect(endpoint)
-        self.n = 0
-
-    def call(self, cmd, **args):
-        self.n += 1
-        self.sock.send(protocol.encode_request(protocol.Request(self.n, cmd, args)))
-        reply = protocol.decode_reply(self.sock.recv())
-        assert reply.id == self.n
-        return reply
 
 
 @pytest.fixture
