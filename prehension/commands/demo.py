@@ -81,8 +81,6 @@ class _Procs:
 def run(args: argparse.Namespace) -> int:
     import zmq
 
-    import protocol
-
     scenario = _scenario_path(args)
     from server.scenario_file import load_scenario
 

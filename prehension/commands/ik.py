@@ -30,7 +30,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
 
     from server.ik import ArmIK, IKError, pose_from
     from server.spatial import matrix_to_quat, matrix_to_rpy, quat_to_matrix, rpy_to_matrix
