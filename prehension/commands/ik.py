@@ -30,7 +30,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-
     from server.ik import ArmIK, IKError, pose_from
     from server.spatial import matrix_to_quat, matrix_to_rpy, quat_to_matrix, rpy_to_matrix
 
@@ -50,11 +49,12 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= weight <= 1.0:
         raise CliError("--orientation-weight must be between 0 and 1")
     target = pose_from(args.position, rotation)
+    solver = ArmIK(model, args.side, orientation_weight=weight)
     try:
-        result = ArmIK(model, args.side, orientation_weight=weight).solve(target)
+        result = solver.solve(target)
     except IKError as exc:
         raise CliError(str(exc)) from None
-    arm = ArmIK(model, args.side).chain.dofs
+    arm = solver.chain.dofs
     reached = result.hand_center
     data = {
         "side": args.side,
