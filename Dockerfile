@@ -1,0 +1,38 @@
+# One image for the three roles (glove daemon, motion server, web viewer):
+# docker-compose.yml runs it three times with different `prehension` subcommands.
+# Build from the checkout:  docker build -t prehension .
+FROM python:3.11-slim
+
+# No .pyc litter in the image, log lines reach `docker logs` at once.
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    MPLCONFIGDIR=/tmp/matplotlib
+
+WORKDIR /app
+
+# Install the project (and its pinned-by-range dependencies, all with manylinux wheels:
+# numpy, scipy, numba, trimesh, pyzmq, matplotlib ...) from the checkout, not from PyPI.
+COPY pyproject.toml README.md ./
+COPY prehension ./prehension
+COPY protocol ./protocol
+COPY server ./server
+COPY glove_daemon ./glove_daemon
+COPY clients ./clients
+RUN pip install .
+
+# Scenario files stay next to the working directory so that
+# `--scenario examples/give_and_back.toml` works as it does in a checkout.
+COPY examples ./examples
+
+# Run as an unprivileged user. It joins `dialout` so that a serial glove passed
+# through with `devices:` (usually root:dialout, mode 0660) can be opened.
+RUN useradd --create-home --uid 10001 --gid users --groups dialout prehension
+USER prehension
+
+# 7301 glove daemon PUB, 7302 server PUB, 7303 server commands, 7380 web viewer
+EXPOSE 7301 7302 7303 7380
+
+ENTRYPOINT ["prehension"]
+CMD ["--help"]
