@@ -1,0 +1,278 @@
+"""docker-compose.yml and the Dockerfile: the three roles, one image, valid commands.
+
+No Docker engine runs here, so the file is checked for what it says: three services
+(glove, server, web) built from one context and one Dockerfile, each ``command`` a real
+``prehension`` subcommand whose every flag its ``--help`` lists, endpoints that point at
+each other, 0.0.0.0 binds only with ``--insecure`` or ``--keys``, and host ports on
+127.0.0.1 only.
+
+The file is read by the first of three loaders that works: PyYAML (not a dependency
+of the project), else ``docker-compose config`` (which also validates the file; its
+normalised YAML is turned into JSON by the Python that runs docker-compose, or by
+``--format json`` for the Go compose), else a plain-text reading of the subset this
+file uses. A test checks the text reading against the others when one is available,
+so the fallback cannot drift from what docker-compose sees.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.conftest import ROOT
+
+COMPOSE = ROOT / "docker-compose.yml"
+DOCKERFILE = ROOT / "Dockerfile"
+SERVICES = {"glove", "server", "web"}
+
+
+# -- loaders: each returns {"services": {name: {"build": {...}, "command": [...], "ports": [...]}}}
+
+
+def _load_pyyaml(path: Path) -> dict[str, Any] | None:
+    try:
+        import yaml
+    except ImportError:
+        return None
+    return yaml.safe_load(path.read_text())
+
+
+def _load_docker_compose(path: Path) -> dict[str, Any] | None:
+    """``docker-compose -f PATH config`` as a dict, or None when the binary is absent.
+    A file that docker-compose rejects fails the test here, with its message."""
+    exe = shutil.which("docker-compose")
+    if exe is None:
+        return None
+    proc = subprocess.run([exe, "-f", str(path), "config"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, f"docker-compose config rejects {path.name}:\n{proc.stderr}"
+    with open(exe, "rb") as fh:
+        first = fh.readline()
+    if first.startswith(b"#!") and b"python" in first:
+        # Debian's docker-compose (v1) is Python with PyYAML: let that interpreter
+        # turn the normalised YAML into JSON.
+        interpreter = first[2:].decode().split()
+        conv = subprocess.run(interpreter + ["-c", "import json, sys, yaml; json.dump(yaml.safe_load(sys.stdin), sys.stdout)"],
+                              input=proc.stdout, capture_output=True, text=True, timeout=60)
+        assert conv.returncode == 0, conv.stderr
+        return json.loads(conv.stdout)
+    proc = subprocess.run([exe, "-f", str(path), "config", "--format", "json"], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def _load_text(path: Path) -> dict[str, Any]:
+    """The subset of YAML docker-compose.yml uses, read without a YAML parser: services
+    at two spaces under ``services:``, flow-list ``command: [...]`` in JSON syntax,
+    ``ports:`` items as quoted strings, and the ``x-prehension`` anchor's build (merged
+    into every service that says ``<<: *prehension``). Comment lines are ignored."""
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    text = "\n".join(lines)
+    blocks: dict[str, str] = {}
+    current = None
+    in_services = False
+    anchor = []
+    for ln in lines:
+        if not ln.startswith(" "):
+            in_services = ln.startswith("services:")
+            current = "&" if "&prehension" in ln else None
+            continue
+        if in_services and re.fullmatch(r"  [A-Za-z0-9_-]+:", ln):
+            current = ln.strip()[:-1]
+            blocks[current] = ""
+            continue
+        if current == "&":
+            anchor.append(ln)
+        elif current is not None:
+            blocks[current] += ln + "\n"
+    assert text.count("services:") == 1
+    build = {}
+    anchor_text = "\n".join(anchor)
+    for key in ("context", "dockerfile"):
+        m = re.search(rf"^\s+{key}:\s*(\S+)\s*$", anchor_text, re.M)
+        if m:
+            build[key] = m[1].strip("\"'")
+    services: dict[str, Any] = {}
+    for name, body in blocks.items():
+        svc: dict[str, Any] = {}
+        if "<<: *prehension" in body:
+            svc["build"] = dict(build)
+        m = re.search(r"^\s+command:\s*(\[.*?\])", body, re.M | re.S)
+        if m:
+            svc["command"] = json.loads(m[1])
+        m = re.search(r"^\s+ports:\s*\n((?:\s+- .*\n)+)", body, re.M)
+        if m:
+            svc["ports"] = [item.split("- ", 1)[1].strip().strip("\"'") for item in m[1].splitlines()]
+        services[name] = svc
+    return {"services": services}
+
+
+def _normalise(doc: dict[str, Any]) -> dict[str, Any]:
+    """Only what the tests look at, in one shape: build (context resolved against the
+    compose file's directory), command list, ports as HOST_IP:HOST_PORT:CONTAINER_PORT."""
+    out = {}
+    for name, svc in doc["services"].items():
+        build = svc.get("build")
+        if isinstance(build, str):
+            build = {"context": build}
+        if build is not None:
+            build = {"context": str((COMPOSE.parent / build.get("context", ".")).resolve()),
+                     "dockerfile": build.get("dockerfile", "Dockerfile")}
+        ports = []
+        for p in svc.get("ports", []):
+            if isinstance(p, dict):  # the long syntax docker-compose config may print
+                p = f"{p.get('host_ip', '')}:{p.get('published')}:{p.get('target')}"
+            ports.append(str(p).removesuffix("/tcp"))
+        command = svc.get("command")
+        if isinstance(command, str):
+            command = command.split()
+        out[name] = {"build": build, "command": command, "ports": ports}
+    return out
+
+
+def _loaders() -> list[tuple[str, dict[str, Any]]]:
+    found = []
+    for name, load in (("pyyaml", _load_pyyaml), ("docker-compose", _load_docker_compose)):
+        doc = load(COMPOSE)
+        if doc is not None:
+            found.append((name, _normalise(doc)))
+    found.append(("text", _normalise(_load_text(COMPOSE))))
+    return found
+
+
+@pytest.fixture(scope="module")
+def services() -> dict[str, Any]:
+    return _loaders()[0][1]
+
+
+# -- helpers over commands
+
+
+def _subcommand(command: list[str]) -> list[str]:
+    """Leading words before the first flag: ``glove``, ``server``, ``view web``."""
+    words = []
+    for token in command:
+        if token.startswith("-"):
+            break
+        words.append(token)
+    return words
+
+
+def _flag_value(command: list[str], flag: str) -> str | None:
+    return command[command.index(flag) + 1] if flag in command else None
+
+
+def _host_port(endpoint: str) -> tuple[str, int]:
+    m = re.fullmatch(r"(?:tcp://)?([^:/]+):(\d+)", endpoint)
+    assert m, endpoint
+    return m[1], int(m[2])
+
+
+# -- tests
+
+
+def test_three_services_from_one_build(services: dict[str, Any]) -> None:
+    assert set(services) == SERVICES
+    builds = {json.dumps(s["build"], sort_keys=True) for s in services.values()}
+    assert len(builds) == 1, builds
+    build = services["glove"]["build"]
+    assert build is not None
+    assert Path(build["context"]) == ROOT.resolve()
+    assert (Path(build["context"]) / build["dockerfile"]).is_file()
+
+
+def test_text_reading_matches_docker_compose() -> None:
+    loaded = dict(_loaders())
+    others = [name for name in loaded if name != "text"]
+    if not others:
+        pytest.skip("neither PyYAML nor docker-compose here: only the text reading is available")
+    for name in others:
+        assert loaded["text"] == loaded[name], f"text reading differs from {name}"
+
+
+@pytest.mark.parametrize("service", sorted(SERVICES))
+def test_command_is_a_prehension_subcommand_with_real_flags(services: dict[str, Any], run_cli, service: str) -> None:
+    command = services[service]["command"]
+    sub = _subcommand(command)
+    assert sub, command
+    res = run_cli(*sub, "--help")
+    assert res.returncode == 0, res.stderr
+    flags = [t for t in command if t.startswith("--")]
+    assert flags
+    for flag in flags:
+        assert re.search(rf"(?<![\w-]){re.escape(flag)}(?![\w-])", res.stdout), f"{' '.join(sub)} has no {flag}"
+
+
+def test_serial_alternative_is_documented_and_valid(run_cli) -> None:
+    text = COMPOSE.read_text()
+    commented = [ln.lstrip()[1:].strip() for ln in text.splitlines() if ln.lstrip().startswith("#")]
+    assert any(re.fullmatch(r'- "/dev/ttyUSB0:/dev/ttyUSB0"', ln) for ln in commented)
+    block = "\n".join(commented)
+    m = re.search(r'command: (\["glove".*?\])', block, re.S)
+    assert m, "no commented-out serial glove command"
+    command = json.loads(re.sub(r"\n\s*", " ", m[1]))
+    assert _flag_value(command, "--device") == "5dt16:/dev/ttyUSB0"
+    help_text = run_cli("glove", "--help").stdout
+    for flag in (t for t in command if t.startswith("--")):
+        assert flag in help_text
+
+
+def test_endpoints_point_at_each_other(services: dict[str, Any], run_cli) -> None:
+    glove, server, web = (services[n]["command"] for n in ("glove", "server", "web"))
+    _, glove_port = _host_port(_flag_value(glove, "--bind"))
+    name = _flag_value(glove, "--name")
+    glove_ref = _flag_value(server, "--glove")
+    assert glove_ref.split("=", 1)[0] == name
+    assert _host_port(glove_ref.split("=", 1)[1]) == ("glove", glove_port)
+    _, pub_port = _host_port(_flag_value(server, "--bind-pub"))
+    assert _host_port(_flag_value(web, "--server")) == ("server", pub_port)
+    scenario = _flag_value(server, "--scenario")
+    assert scenario and (ROOT / scenario).is_file()
+    res = run_cli("scenario", "check", scenario)
+    assert res.returncode == 0, res.stderr
+
+
+def test_wildcard_binds_say_insecure_or_keys(services: dict[str, Any]) -> None:
+    for name, svc in services.items():
+        command = svc["command"]
+        binds = [command[i + 1] for i, t in enumerate(command) if t in ("--bind", "--bind-pub", "--bind-cmd", "--http")]
+        assert binds, name
+        if any("0.0.0.0" in b for b in binds):
+            assert "--insecure" in command or "--keys" in command, name
+
+
+def test_host_ports_are_loopback_only(services: dict[str, Any]) -> None:
+    published = {}
+    for name, svc in services.items():
+        for port in svc["ports"]:
+            host_ip, host_port, container_port = port.rsplit(":", 2)
+            assert host_ip == "127.0.0.1", f"{name} publishes {port} beyond this host"
+            published[name, int(container_port)] = int(host_port)
+    # the web page: same port on both sides, or the page's Origin check would refuse
+    # its own WebSocket (the Host header carries the published port)
+    _, http_port = _host_port(_flag_value(services["web"]["command"], "--http"))
+    assert published[("web", http_port)] == http_port
+
+
+def test_dockerfile_one_image_non_root_entrypoint() -> None:
+    text = DOCKERFILE.read_text()
+    instructions = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    froms = [ln for ln in instructions if ln.upper().startswith("FROM ")]
+    assert froms == ["FROM python:3.11-slim"]
+    assert any(re.fullmatch(r"RUN pip install (--no-cache-dir )?\.", ln) for ln in instructions)
+    users = [ln.split(None, 1)[1] for ln in instructions if ln.upper().startswith("USER ")]
+    assert users and users[-1] not in ("root", "0")
+    entry = [ln for ln in instructions if ln.upper().startswith("ENTRYPOINT ")]
+    assert len(entry) == 1 and json.loads(entry[0].split(None, 1)[1]) == ["prehension"]
+    # everything the image installs from is copied in, and examples/ for --scenario
+    copied = " ".join(ln for ln in instructions if ln.upper().startswith("COPY "))
+    for part in ("pyproject.toml", "prehension", "protocol", "server", "glove_daemon", "clients", "examples"):
+        assert re.search(rf"(?<![\w/]){part}(?![\w])", copied), part
+    ignored = (ROOT / ".dockerignore").read_text().split()
+    assert "examples" not in ignored and ".git" in ignored
