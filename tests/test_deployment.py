@@ -11,7 +11,10 @@ of the project), else ``docker-compose config`` (which also validates the file; 
 normalised YAML is turned into JSON by the Python that runs docker-compose, or by
 ``--format json`` for the Go compose), else a plain-text reading of the subset this
 file uses. A test checks the text reading against the others when one is available,
-so the fallback cannot drift from what docker-compose sees.
+so the fallback cannot drift from what docker-compose sees. The commented-out serial
+glove is switched on in a copy and read back the same way.
+
+Last, scripts/render_gallery.py (docs/gallery.md) renders one picture end to end.
 """
 
 from __future__ import annotations
@@ -276,3 +279,71 @@ def test_dockerfile_one_image_non_root_entrypoint() -> None:
         assert re.search(rf"(?<![\w/]){part}(?![\w])", copied), part
     ignored = (ROOT / ".dockerignore").read_text().split()
     assert "examples" not in ignored and ".git" in ignored
+
+
+def _serial_variant(text: str) -> str:
+    """docker-compose.yml with the glove's commented serial alternative switched on:
+    the ``# devices:`` block and the commented ``# command:`` uncommented, the
+    synthetic glove's command removed."""
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.strip() == "# devices:")
+    end = start
+    while end + 1 < len(lines) and lines[end + 1].startswith("    # "):
+        end += 1
+    out = []
+    skip_command = False
+    for i, ln in enumerate(lines):
+        if ln.startswith('    command: ["glove", "--device", "sim:'):
+            skip_command = True
+            continue
+        if skip_command:
+            if ln.startswith("              "):
+                continue
+            skip_command = False
+        if start <= i <= end:
+            ln = "    " + ln[len("    # "):] if ln.startswith("    # ") else ln
+        out.append(ln)
+    return "\n".join(out) + "\n"
+
+
+def test_serial_variant_is_a_valid_compose_file(tmp_path: Path) -> None:
+    variant = tmp_path / "docker-compose.yml"
+    variant.write_text(_serial_variant(COMPOSE.read_text()))
+    (tmp_path / "Dockerfile").write_text(DOCKERFILE.read_text())
+    glove = _normalise(_load_text(variant))["glove"]
+    assert _flag_value(glove["command"], "--device") == "5dt16:/dev/ttyUSB0"
+    text = variant.read_text()
+    assert '    devices:\n      - "/dev/ttyUSB0:/dev/ttyUSB0"' in text
+    doc = _load_docker_compose(variant) or _load_pyyaml(variant)
+    if doc is None:
+        pytest.skip("neither docker-compose nor PyYAML here to read the variant")
+    svc = doc["services"]["glove"]
+    assert svc["devices"] == ["/dev/ttyUSB0:/dev/ttyUSB0"]
+    assert _flag_value(svc["command"], "--device") == "5dt16:/dev/ttyUSB0"
+
+
+def test_gallery_script_renders_a_grasp_picture(tmp_path: Path) -> None:
+    """scripts/render_gallery.py end to end on its cheapest picture: a one-object
+    tripod scenario run headless and rendered; the PNG shows a held (orange) object
+    and touching (red) sensors, not just a blank frame."""
+    import sys
+
+    import numpy as np
+    from PIL import Image
+
+    from tests.conftest import cli_env
+
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "render_gallery.py"), "--out", str(tmp_path),
+                           "--work", str(tmp_path / "work"), "--only", "grasp_tripod"],
+                          capture_output=True, text=True, timeout=180, env=cli_env(), cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    png = tmp_path / "gallery_grasp_tripod.png"
+    assert "grasp_tripod" in proc.stdout and "tripod" in proc.stdout
+    rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    assert rgb.shape[:2] == (420, 480)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    orange = (r > 200) & (g > 110) & (g < 190) & (b < 110)
+    red = (r > 170) & (g < 80) & (b < 80)
+    assert orange.sum() > 200, "no held object drawn"
+    assert red.sum() > 50, "no touching sensor drawn"
+    assert not (tmp_path / "gallery_grasp_pinch.png").exists()  # --only means only
