@@ -1032,6 +1032,40 @@ class Scene:
 
     # -- live hands ------------------------------------------------------------------------------
 
+    # -- restore (server/snapshot.py) ------------------------------------------------------------
+
+    def restore_hold(self, actor: str, side: str, obj: str, relative: np.ndarray, *, strategy: str | None = None,
+                     live: bool = False, part: Any = None, home: np.ndarray | None = None,
+                     pre: np.ndarray | None = None, active: list[int] | None = None) -> None:
+        """Put an idle hand back to ``holding`` the scene object ``obj`` (a snapshot restore).
+
+        ``relative`` (4, 4): the object's pose in the hand-center frame; ``home``/``pre``
+        (11,) arm degrees the release retreats through; ``active`` sensor indices in
+        contact; ``live`` a glove-held object (the glove opening releases it). The hand
+        is appended to ``held_by`` (restore holders primary first) and the object moves
+        to where its primary holder holds it. Raises SceneError for an unknown actor,
+        side or object, a hand not idle, or a ``relative`` that is not a finite (4, 4).
+        """
+        a = self._actor(actor)
+        if side not in SIDES:
+            raise SceneError("bad_request", f"side must be left or right, got {side!r}")
+        if obj not in self.objects:
+            raise SceneError("unknown_object", f"unknown object {obj!r}")
+        hand = a.hands[side]
+        if hand.phase != "idle" or hand.busy():
+            raise SceneError("busy", f"{actor}'s {side} hand is {hand.phase}")
+        rel = np.asarray(relative, float)
+        if rel.shape != (4, 4) or not np.isfinite(rel).all():
+            raise SceneError("bad_request", "relative must be a finite (4, 4) pose")
+        hand.phase, hand.object, hand.strategy, hand.relative = "holding", obj, strategy, rel.copy()
+        hand.live, hand.part = bool(live), part
+        hand.home = None if home is None else np.asarray(home, float).copy()
+        hand.pre = None if pre is None else np.asarray(pre, float).copy()
+        hand.active = np.asarray(active, int) if active else None
+        self.held_by.setdefault(obj, []).append((a.name, side))
+        self._follow()
+        self._changed = True
+
     # -- helpers -----------------------------------------------------------------------------
 
     def _owned_by(self, name: str, actor: str) -> bool:
