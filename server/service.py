@@ -30,6 +30,7 @@ from prehension import security
 from prehension.security import KeysError
 from protocol import ProtocolError
 from server import command_schema as cs
+from server import snapshot as sn
 from server.errors import ServerError
 from server.glove_mapping import GloveMapping, GloveMappingError
 from server.scene import Scene, SceneError
@@ -39,6 +40,11 @@ log = logging.getLogger(__name__)
 STALE_AFTER_S = 0.5
 MODEL_EVERY_S = 1.0
 SCENE_EVERY_S = 1.0
+#: For this long after start, model/ and scene go out every REJOIN_EVERY_S instead: viewers
+#: that stayed connected through a restart (ZeroMQ reconnects them within ~0.1-0.2 s)
+#: get the whole picture at once, not a second later (a PUB cannot tell who joined).
+REJOIN_S = 3.0
+REJOIN_EVERY_S = 0.1
 MAX_REQUESTS_PER_POLL = 64
 MAX_GLOVE_FRAMES_PER_POLL = 512
 PUB_HWM = 1000
@@ -103,9 +109,11 @@ class MotionServer:
     def __init__(self, *, bind_pub: str = "tcp://127.0.0.1:7302", bind_cmd: str = "tcp://127.0.0.1:7303",
                  gloves: dict[str, str] | None = None, rate: float = 60.0, insecure: bool = False,
                  max_size: int = protocol.DEFAULT_MAX_SIZE, context: zmq.Context | None = None,
-                 keys: Any = None):
+                 keys: Any = None, snapshot: str | None = None):
         """``keys``: a prehension.security.Keys; PUB and ROUTER become CURVE servers that
-        accept only the allowed client keys, and glove SUBs connect as CURVE clients."""
+        accept only the allowed client keys, and glove SUBs connect as CURVE clients.
+        ``snapshot``: a file the scene is restored from at start and kept in from then on
+        (server/snapshot.py; ServiceError if it cannot be written)."""
         if not rate > 0:
             raise ServiceError("rate must be > 0")
         for ep in (bind_pub, bind_cmd):
@@ -155,6 +163,10 @@ class MotionServer:
         self._events: list[protocol.Event] = []
         self._stopping = False
         self.started = time.monotonic()
+        self.snapshots: sn.SnapshotKeeper | None = None
+        self.restored: sn.Restored | None = None
+        if snapshot is not None:
+            self._restore_snapshot(snapshot)
 
     # -- lifecycle --------------------------------------------------------------------
 
@@ -162,6 +174,9 @@ class MotionServer:
         self._stopping = True
 
     def close(self) -> None:
+        if getattr(self, "snapshots", None) is not None:  # a clean stop writes the final state
+            self.snapshots.close(self.scene, self._glove_records())
+            self.snapshots = None
         for s in (self.pub, self.router, self.sub):
             s.close(0)
 
@@ -208,6 +223,7 @@ class MotionServer:
         self._check_gloves(now)
         self._check_waits(now)
         self._publish_all(now)
+        self._keep_snapshot()
         self.tick_times.append(now)
         self.counts["ticks"] += 1
         self.counts["tick_us_total"] += int((time.perf_counter() - t0) * 1e6)
@@ -216,14 +232,16 @@ class MotionServer:
         for event in self._events + self.scene.drain_events():
             self._send(event)
         self._events = []
+        rejoin = now - self.started < REJOIN_S
+        model_every, scene_every = (REJOIN_EVERY_S, REJOIN_EVERY_S) if rejoin else (MODEL_EVERY_S, SCENE_EVERY_S)
         for name in self.scene.actor_names():
-            if now - self._last_model.get(name, -1e9) >= MODEL_EVERY_S:
+            if now - self._last_model.get(name, -1e9) >= model_every:
                 self._send(self.scene.model_message(name))
                 self._last_model[name] = now
         for gone in set(self._last_model) - set(self.scene.actor_names()):
             del self._last_model[gone]
         t_ns = time.time_ns()  # messages carry the wall clock: latency is traced across hosts
-        if self.scene.take_changed() or now - self._last_scene >= SCENE_EVERY_S:
+        if self.scene.take_changed() or now - self._last_scene >= scene_every:
             self._send(self.scene.scene_message(t_ns))
             self._last_scene = now
         for posture in self.scene.posture_messages(t_ns):
@@ -370,7 +388,14 @@ class MotionServer:
                 protocol.Reply.failure(reply.id, "internal", "reply could not be encoded"))], zmq.NOBLOCK)
 
     def handle(self, request: protocol.Request, envelope: list[bytes] | None = None) -> protocol.Reply | None:
-        """Carry out one request; None when the reply is deferred (grasp with wait)."""
+        """Carry out one request; None when the reply is deferred (grasp with wait).
+        With a snapshot, a change is on disk before this returns (before the reply)."""
+        try:
+            return self._handle(request, envelope)
+        finally:
+            self._keep_snapshot()
+
+    def _handle(self, request: protocol.Request, envelope: list[bytes] | None) -> protocol.Reply | None:
         try:
             command = cs.parse_command(request.cmd, _thaw(request.args))
             result = self._dispatch(command, request, envelope)
@@ -467,6 +492,66 @@ class MotionServer:
                 return {"grasp": record}
         return {}
 
+    # -- snapshot (server/snapshot.py, docs/reliability.md) ------------------------------
+
+    def _restore_snapshot(self, path: str) -> None:
+        """Restore the scene and the gloves from ``path`` (a corrupt file is moved aside
+        and the scene starts empty), then keep the snapshot from now on."""
+        for stale in sn.stale_temp_files(path):  # left by a writer killed mid-write
+            stale.unlink(missing_ok=True)
+        try:
+            data = sn.read_snapshot(path)
+        except sn.SnapshotError as exc:
+            data = None
+            try:
+                log.error("%s: moved to %s, starting with an empty scene", exc, sn.set_aside(path))
+            except OSError as move:
+                raise ServiceError(f"{exc}, and it cannot be moved aside: {move.strerror}") from None
+        if data is not None:
+            try:
+                self.restored = sn.restore(self.scene, data)
+            except Exception:  # a file this server wrote cannot do this; a hand-made one might
+                log.exception("cannot restore %s: moved to %s, starting with an empty scene", path, sn.set_aside(path))
+                self.scene = Scene(epoch_ns=self.scene.epoch_ns)
+                self.restored = None
+        if self.restored is not None:
+            for line in self.restored.skipped:
+                log.warning("snapshot %s: skipped %s", path, line)
+            for g in self.restored.gloves:
+                if g.endpoint is not None and g.name not in self.glove_endpoints:
+                    try:
+                        self._subscribe_glove(g.name, g.endpoint)
+                    except ServiceError as exc:
+                        log.warning("snapshot %s: %s", path, exc)
+                        continue
+                if g.attached is not None and g.name in self.gloves:
+                    self.gloves[g.name].attached = g.attached
+            log.info("snapshot %s: restored %s", path, self.restored.summary())
+            for a in list(self.scene.actors.values())[:1]:
+                # numba loads the IK kernel at its first call (~0.6 s here): now, not at the
+                # first glove frame after the restart (a pure solve: nothing changes)
+                a.ik["right"].solve(np.linalg.inv(a.base) @ a.hand_center("right"), a.q)
+        self.snapshots = sn.SnapshotKeeper(path)
+        self._keep_snapshot(force=True)
+        if self.snapshots.errors:
+            self.snapshots.close()
+            self.snapshots = None
+            self.close()
+            raise ServiceError(f"cannot write the snapshot {path} (see the log)")
+
+    def _glove_records(self) -> list[sn.GloveRecord]:
+        return [sn.GloveRecord(n, self.glove_endpoints.get(n), g.attached) for n, g in self.gloves.items()]
+
+    def _keep_snapshot(self, force: bool = False) -> None:
+        """Structure changes on disk now; postures at most every 0.2 s, by a thread."""
+        if self.snapshots is None:
+            return
+        try:
+            self.snapshots.update(self.scene, self._glove_records(), time.monotonic(), force=force)
+        except Exception as exc:  # keeping the snapshot must never stop the service
+            self.drops["snapshot_error"] += 1
+            self._limit.warn("snapshot", "cannot take a snapshot: %s", exc)
+
     # -- stats --------------------------------------------------------------------------
 
     def stats(self) -> dict:
@@ -483,7 +568,9 @@ class MotionServer:
                 "drops": dict(self.drops), "drops_total": sum(self.drops.values()),
                 "latency_capture_to_publish_ms": pct, "actors": len(self.scene.actors),
                 "gloves": {n: {"frames": g.frames, "stale": g.stale, "attached": g.attached}
-                           for n, g in self.gloves.items()}}
+                           for n, g in self.gloves.items()},
+                "snapshot": None if self.snapshots is None else {
+                    **self.snapshots.stats(), "restored": self.restored.summary() if self.restored else None}}
 
 
 def _thaw(value):

@@ -90,7 +90,7 @@ class Restored:
 
 def scene_to_snapshot(scene, gloves: Mapping[str, GloveRecord] | list[GloveRecord] = (),
                       written_ns: int | None = None) -> dict:
-    """The scene as a JSON-safe dict (plain lists, floats, strings; no NaN).
+    """The scene as a dict of plain lists, floats and strings, for :func:`encode_snapshot`.
 
     ``scene`` a :class:`server.scene.Scene`; ``gloves`` the service's gloves. Body parts
     held as objects (a handshake in progress) are left out: they are actions, not state.
@@ -111,7 +111,9 @@ def scene_to_snapshot(scene, gloves: Mapping[str, GloveRecord] | list[GloveRecor
         })
     objects = []
     for name, obj in scene.objects.items():
-        objects.append({"name": name, "shape": obj.shape, "params": _json_safe(obj.to_params()),
+        # params as the object gives them (lists; a numpy value is converted by
+        # encode_snapshot): walking a large mesh's vertices here at 5 Hz would cost ms
+        objects.append({"name": name, "shape": obj.shape, "params": obj.to_params(),
                         "pose": np.asarray(obj.pose, float).tolist()})
     holds = []
     for name, holders in scene.held_by.items():
@@ -292,7 +294,7 @@ def write_snapshot(path: str | os.PathLike, data: Mapping[str, Any] | bytes) -> 
 
 def encode_snapshot(data: Mapping[str, Any]) -> bytes:
     """A snapshot's JSON bytes (UTF-8, no NaN: ValueError if one slipped in)."""
-    return json.dumps(data, allow_nan=False, separators=(",", ":")).encode()
+    return json.dumps(data, allow_nan=False, separators=(",", ":"), default=_json_default).encode()
 
 
 def read_snapshot(path: str | os.PathLike) -> dict | None:
@@ -476,16 +478,15 @@ def _optional_vector(value: Any, n: int, what: str) -> np.ndarray | None:
     return None if value is None else _matrix(value, (n,), what)
 
 
-def _json_safe(value: Any) -> Any:
+def _json_default(value: Any) -> Any:
+    """numpy values inside object params, met by json.dumps (the C encoder walks the rest)."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
+        return dict(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
 def _reject_constant(name: str) -> float:

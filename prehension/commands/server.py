@@ -18,12 +18,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
                           "publishes model/, posture/, scene and event messages, and takes commands "
                           "(see docs/commands.md). Stop with Ctrl-C or SIGTERM.")
     parser.add_argument("--config", metavar="FILE", help="TOML file with any of the options below "
-                        "(bind_pub, bind_cmd, rate, scenario, insecure, keys, [gloves] name = endpoint)")
+                        "(bind_pub, bind_cmd, rate, scenario, snapshot, insecure, keys, [gloves] name = endpoint)")
     parser.add_argument("--bind-pub", metavar="ENDPOINT", help="PUB socket (default tcp://127.0.0.1:7302)")
     parser.add_argument("--bind-cmd", metavar="ENDPOINT", help="ROUTER socket for commands (default tcp://127.0.0.1:7303)")
     parser.add_argument("--glove", action="append", default=[], metavar="NAME=ENDPOINT",
                         help="subscribe to a glove daemon, e.g. right=tcp://127.0.0.1:7301 (repeatable)")
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML to run at start")
+    parser.add_argument("--snapshot", metavar="FILE", help="keep the scene (actors, postures, objects, who "
+                        "holds what, attached gloves) in FILE, written atomically on every change (postures "
+                        "at most 5 times a second), and restore it at start: after a crash or kill -9 the "
+                        "server comes back with the same scene. With a restored scene --scenario is skipped")
     parser.add_argument("--rate", type=positive_float, help="tick rate in Hz (default 60)")
     parser.add_argument("--insecure", action="store_true", help="allow binding non-loopback addresses without keys")
     parser.add_argument("--keys", metavar="DIR", help="CurveZMQ keys (prehension keys generate DIR): only "
@@ -55,6 +59,7 @@ def _settings(args: argparse.Namespace) -> dict:
         "insecure": bool(args.insecure or cfg.get("insecure", False)),
         "scenario": args.scenario or cfg.get("scenario"),
         "keys": args.keys or cfg.get("keys"),
+        "snapshot": args.snapshot or cfg.get("snapshot"),
     }
 
 
@@ -84,9 +89,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         service = MotionServer(bind_pub=settings["bind_pub"], bind_cmd=settings["bind_cmd"],
                                gloves=settings["gloves"], rate=settings["rate"], insecure=settings["insecure"],
-                               keys=keys)
+                               keys=keys, snapshot=settings["snapshot"])
     except ServerError as exc:
         raise CliError(str(exc)) from None
+    restored = service.restored
+    if scenario is not None and restored is not None and (restored.actors or restored.objects):
+        # the scenario ran in the server's previous life; running it again would clash
+        logging.getLogger(__name__).warning("scene restored from %s: scenario %s not run again",
+                                            settings["snapshot"], settings["scenario"])
+        scenario = None
     if scenario is not None:
         text = Path(settings["scenario"]).read_text()
         reply = service.handle(protocol.Request(0, "run_scenario", {"scenario": text, "filename": settings["scenario"]}))
@@ -95,7 +106,9 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: service.stop())
     signal.signal(signal.SIGINT, lambda *_: service.stop())
     print(f"motion server: publishing on {service.pub_endpoint}, commands on {service.cmd_endpoint}, "
-          f"{settings['rate']:g} Hz, {'CURVE keys ' + settings['keys'] if keys else 'no keys'}, gloves: {', '.join(f'{k}={v}' for k, v in settings['gloves'].items()) or 'none'}",
+          f"{settings['rate']:g} Hz, {'CURVE keys ' + settings['keys'] if keys else 'no keys'}, gloves: {', '.join(f'{k}={v}' for k, v in settings['gloves'].items()) or 'none'}"
+          + (f", snapshot {settings['snapshot']} ({'restored ' + restored.summary() if restored else 'new'})"
+             if settings["snapshot"] else ""),
           file=sys.stderr, flush=True)
     service.run()
     return 0

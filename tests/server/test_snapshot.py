@@ -288,12 +288,12 @@ class _Server:
         return self.proc.returncode
 
 
-def _call(ctx: zmq.Context, endpoint: str, cmd: str, **args):
+def _call(ctx: zmq.Context, where: str, cmd: str, **args):
     """One request on a fresh REQ (a REQ whose server died mid-request is stuck)."""
     sock = ctx.socket(zmq.REQ)
     sock.setsockopt(zmq.LINGER, 0)
     sock.setsockopt(zmq.RCVTIMEO, 20000)
-    sock.connect(endpoint)
+    sock.connect(where)
     try:
         sock.send(protocol.encode_request(protocol.Request(1, cmd, args)))
         reply = protocol.decode_reply(sock.recv())
@@ -303,8 +303,16 @@ def _call(ctx: zmq.Context, endpoint: str, cmd: str, **args):
     return reply.result
 
 
+def _plain(value):
+    if hasattr(value, "items"):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
 def _scene_objects(msg: protocol.Scene) -> dict:
-    return {o.name: (o.shape, json.dumps(sn._json_safe(o.params), sort_keys=True), np.asarray(o.pose, float), o.held_by)
+    return {o.name: (o.shape, json.dumps(_plain(o.params), sort_keys=True), np.asarray(o.pose, float), o.held_by)
             for o in msg.objects}
 
 
@@ -395,7 +403,7 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
         assert bob_after.hands["right"].phase == "holding" or bob_after.hands["left"].phase == "holding"
         assert after["live"][1]["seq"] > before["live"][1]["seq"]  # the same daemon session goes on
         described = _call(ctx, ep_cmd, "describe")["gloves"]["right"]
-        assert described["attached"] == ["ann", "right"] and described["endpoint"] == ep_glove
+        assert list(described["attached"]) == ["ann", "right"] and described["endpoint"] == ep_glove
         assert described["session"] == session and described["stale"] is False
         stats = _call(ctx, ep_cmd, "stats")["snapshot"]
         assert stats["errors"] == 0 and stats["restored"].startswith("2 actors, 2 objects")
