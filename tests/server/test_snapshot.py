@@ -425,3 +425,55 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
                 s.stop()
         glove.send_signal(signal.SIGTERM)
         glove.wait(timeout=10)
+
+
+SCENARIO = """
+name = "one cube"
+[[actors]]
+name = "alice"
+[[objects]]
+name = "cube"
+shape = "cube"
+params = { size = 0.2 }
+position = [0.45, 0, 1.0]
+"""
+
+
+@pytest.mark.e2e
+def test_config_corrupt_snapshot_clean_stop_and_scenario_not_run_twice(tmp_path):
+    pub_port, cmd_port = _ports(2)
+    ep_cmd = f"tcp://127.0.0.1:{cmd_port}"
+    snap = tmp_path / "scene.json"
+    snap.write_bytes(b'{"format": "prehension.snapshot", "version": 1, "actors": [{"na')  # a torn file
+    (tmp_path / ".scene.json.abc123.tmp").write_bytes(b"{")  # left by a writer killed mid-write
+    (tmp_path / "one.toml").write_text(SCENARIO)
+    cfg = tmp_path / "server.toml"
+    cfg.write_text(f'bind_pub = "tcp://127.0.0.1:{pub_port}"\nbind_cmd = "{ep_cmd}"\n'
+                   f'snapshot = "{snap}"\nscenario = "{tmp_path / "one.toml"}"\n')
+    ctx = zmq.Context()
+    try:
+        first = _Server("--config", str(cfg))
+        try:
+            described = _call(ctx, ep_cmd, "describe")  # the corrupt file did not stop it: the scenario ran
+            assert list(described["actors"]) == ["alice"] and list(described["objects"]) == ["cube"]
+            _call(ctx, ep_cmd, "add_actor", name="bob", position=[2, 0, 0], yaw=180)
+        finally:
+            assert first.stop() == 0, "".join(first.lines)
+        text = "".join(first.lines)
+        assert "corrupt" in text and "snapshot" in text, text
+        aside = list(tmp_path.glob("scene.json.corrupt-*"))
+        assert len(aside) == 1 and aside[0].read_bytes().endswith(b'"na')
+        assert sn.stale_temp_files(snap) == []
+        data = sn.read_snapshot(snap)  # SIGTERM: the final state is on disk
+        assert [a["name"] for a in data["actors"]] == ["alice", "bob"]
+
+        again = _Server("--config", str(cfg))  # restored: the scenario is not run a second time
+        try:
+            described = _call(ctx, ep_cmd, "describe")
+            assert list(described["actors"]) == ["alice", "bob"] and list(described["objects"]) == ["cube"]
+            assert _call(ctx, ep_cmd, "stats")["snapshot"]["restored"].startswith("2 actors, 1 objects")
+        finally:
+            assert again.stop() == 0, "".join(again.lines)
+        assert "not run again" in "".join(again.lines)
+    finally:
+        ctx.destroy(0)
