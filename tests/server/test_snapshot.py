@@ -25,6 +25,7 @@ from server import snapshot as sn
 from server.command_schema import parse_command
 from server.scene import Scene
 from tests.conftest import ROOT, cli_env
+from zmq.utils.monitor import recv_monitor_message
 
 
 def P(cmd, **args):
@@ -316,12 +317,16 @@ def _scene_objects(msg: protocol.Scene) -> dict:
             for o in msg.objects}
 
 
-def _collect(sub: zmq.Socket, until: float, want) -> dict:
+def _collect(sub: zmq.Socket, until: float, want, monitor: zmq.Socket | None = None) -> dict:
     """Read ``sub`` until ``want(seen)`` or ``until``; ``seen``: first arrival (monotonic)
-    and the newest message per topic, and live postures (with a glove ``source``)."""
-    seen: dict = {"first": {}, "newest": {}, "live": None}
+    and the newest message per topic, the first live posture (with a glove ``source``),
+    and when ``monitor`` (the viewer's) said it connected (within the 2 ms poll)."""
+    seen: dict = {"first": {}, "newest": {}, "live": None, "connected": None}
     while time.monotonic() < until and not want(seen):
-        if not sub.poll(20):
+        if monitor is not None and seen["connected"] is None and monitor.poll(0):
+            recv_monitor_message(monitor)
+            seen["connected"] = time.monotonic()
+        if not sub.poll(2 if monitor is not None and seen["connected"] is None else 20):
             continue
         frames = sub.recv_multipart()
         topic = frames[0].decode()
@@ -350,6 +355,7 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
     viewer = ctx.socket(zmq.SUB)  # stays connected through the kill and the restart
     viewer.setsockopt(zmq.LINGER, 0)
     viewer.setsockopt(zmq.SUBSCRIBE, b"")
+    monitor = viewer.get_monitor_socket(zmq.EVENT_CONNECTED)  # when ZeroMQ reconnects it
     viewer.connect(ep_pub)
     second = None
     try:
@@ -376,12 +382,15 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
         assert [h["object"] for h in on_disk["holds"]] == ["ball"]
         assert on_disk["gloves"] == [{"name": "right", "endpoint": ep_glove, "actor": "ann", "side": "right"}]
         _collect(viewer, time.monotonic() + 0.2, lambda s: False)  # drain what was queued before the kill
+        while monitor.poll(0):
+            recv_monitor_message(monitor)
 
         second = _Server(*args)
         topics = ("model/ann", "model/bob", "scene", "posture/ann", "posture/bob")
         after = _collect(viewer, time.monotonic() + 20.0,
-                         lambda s: all(t in s["first"] for t in topics) and s["live"] is not None)
+                         lambda s: all(t in s["first"] for t in topics) and s["live"] is not None, monitor)
         assert second.ready is not None, "".join(second.lines)
+        assert after["connected"] is not None, "the viewer did not reconnect"
         missing = [t for t in topics if t not in after["first"]]
         assert not missing and after["live"] is not None, (missing, "".join(second.lines))
         # viewers reconnect by themselves (ZeroMQ, 100 ms reconnect interval): every
@@ -412,9 +421,10 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
         done = _collect(viewer, time.monotonic() + 5.0, lambda s: "event" in s["newest"] and protocol.decode(
             s["newest"]["event"]).kind == "released")
         assert protocol.decode(done["newest"]["event"]).details["actor"] == "bob"
-        print(f"\nkill -9 and restart: process start to bound {(second.ready - second.started) * 1000:.0f} ms; "
-              f"bound to first message: " + ", ".join(f"{t} {v:.0f} ms" for t, v in since_ready.items())
-              + f"; first glove-driven posture {live_ms:.0f} ms after bound "
+        print(f"\nkill -9 and restart: the viewer reconnected {(after['connected'] - second.started) * 1000:.0f} ms "
+              f"after the restart; server ready (bound, restored, IK loaded) after "
+              f"{(second.ready - second.started) * 1000:.0f} ms; ready to first message: " + ", ".join(f"{t} {v:.0f} ms" for t, v in since_ready.items())
+              + f"; first glove-driven posture {live_ms:.0f} ms after ready "
               f"({(after['live'][0] - second.started) * 1000:.0f} ms after the restart); "
               f"snapshot writes median {stats['write_ms_median']:.1f} ms")
         assert glove.poll() is None
