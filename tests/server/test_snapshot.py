@@ -487,3 +487,21 @@ def test_config_corrupt_snapshot_clean_stop_and_scenario_not_run_twice(tmp_path)
         assert "not run again" in "".join(again.lines)
     finally:
         ctx.destroy(0)
+
+
+def test_a_glove_held_object_comes_back_glove_held(held_scene):
+    s = Scene(quality=False)
+    s.apply(P("add_actor", name="ann"))
+    a = s.actors["ann"]
+    s.apply(P("add_object", name="ball", shape="sphere", params={"radius": 0.03}, position=[0.4, -0.2, 1.0]))
+    rel = np.linalg.inv(a.hand_center("right")) @ s.objects["ball"].pose
+    s.restore_hold("ann", "right", "ball", rel, live=True, active=[a.model.sensor("r_thumb_tip")])
+    with pytest.raises(Exception, match="busy"):
+        s.restore_hold("ann", "right", "ball", rel)
+    fresh, _, _ = _round_trip(s)
+    hand = fresh.actors["ann"].hands["right"]
+    assert (hand.phase, hand.object, hand.live) == ("holding", "ball", True)
+    assert [fresh.actors["ann"].model.sensor_names[i] for i in hand.active] == ["r_thumb_tip"]
+    np.testing.assert_allclose(fresh.objects["ball"].pose, s.objects["ball"].pose, atol=1e-12)
+    assert fresh.live_hold("ann", "right", release=True) == "ball"  # the glove opening lets go, as before
+    assert fresh.holders("ball") == []
