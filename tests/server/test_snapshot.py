@@ -23,7 +23,7 @@ import zmq
 import protocol
 from server import snapshot as sn
 from server.command_schema import parse_command
-from server.scene import Scene
+from server.scene import Scene, SceneError
 from tests.conftest import ROOT, cli_env
 from zmq.utils.monitor import recv_monitor_message
 
@@ -496,8 +496,9 @@ def test_a_glove_held_object_comes_back_glove_held(held_scene):
     s.apply(P("add_object", name="ball", shape="sphere", params={"radius": 0.03}, position=[0.4, -0.2, 1.0]))
     rel = np.linalg.inv(a.hand_center("right")) @ s.objects["ball"].pose
     s.restore_hold("ann", "right", "ball", rel, live=True, active=[a.model.sensor("r_thumb_tip")])
-    with pytest.raises(Exception, match="busy"):
+    with pytest.raises(SceneError) as refused:  # a hand holds one thing
         s.restore_hold("ann", "right", "ball", rel)
+    assert refused.value.code == "busy"
     fresh, _, _ = _round_trip(s)
     hand = fresh.actors["ann"].hands["right"]
     assert (hand.phase, hand.object, hand.live) == ("holding", "ball", True)
