@@ -506,3 +506,11 @@ def test_a_glove_held_object_comes_back_glove_held(held_scene):
     np.testing.assert_allclose(fresh.objects["ball"].pose, s.objects["ball"].pose, atol=1e-12)
     assert fresh.live_hold("ann", "right", release=True) == "ball"  # the glove opening lets go, as before
     assert fresh.holders("ball") == []
+
+
+@pytest.mark.e2e
+def test_a_snapshot_that_cannot_be_written_stops_the_server_with_a_clear_message(run_cli, tmp_path):
+    result = run_cli("server", "--bind-pub", "tcp://127.0.0.1:0", "--bind-cmd", "tcp://127.0.0.1:0",
+                     "--snapshot", tmp_path / "missing" / "scene.json", timeout=60)
+    assert result.returncode == 2
+    assert "cannot write the snapshot" in result.stderr and "Traceback" not in result.stderr
