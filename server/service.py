@@ -220,10 +220,10 @@ class MotionServer:
         except ServerError as exc:  # a scene bug must not stop the service
             self._limit.warn("step", "scene step failed: %s", exc)
             self.drops["scene_step_error"] += 1
+        self._keep_snapshot()  # before the waits' replies and the events: a hold is on disk first
         self._check_gloves(now)
         self._check_waits(now)
         self._publish_all(now)
-        self._keep_snapshot()
         self.tick_times.append(now)
         self.counts["ticks"] += 1
         self.counts["tick_us_total"] += int((time.perf_counter() - t0) * 1e6)
@@ -329,6 +329,7 @@ class MotionServer:
         posture = self.scene.posture_message(actor, time.time_ns())
         posture = dataclasses.replace(posture, source=protocol.SourceFrame(msg.glove, msg.seq, msg.t_capture_ns))
         self._send(posture)
+        self._keep_snapshot()  # a live hold taken or let go is on disk before its event goes out
         for event in self.scene.drain_events():
             self._send(event)
         if self.scene.take_changed():
