@@ -180,6 +180,19 @@ class MotionServer:
         for s in (self.pub, self.router, self.sub):
             s.close(0)
 
+    @staticmethod
+    def warm_up() -> None:
+        """Load the compiled kernels (IK, hand sensors) now, ~0.6 s, rather than at the
+        first grasp or glove frame: a pure computation on a throw-away actor."""
+        from server.ik import ArmIK
+        from server.model import build_model
+        from server.sensors import hand_kinematics, hand_sensor_centres
+
+        model = build_model()
+        ArmIK(model, "right").solve(np.eye(4))
+        hk = hand_kinematics(model, "right")
+        hand_sensor_centres(hk, model.rest_posture()[None], np.eye(3), np.zeros(3))
+
     def run(self, duration: float | None = None) -> None:
         poller = zmq.Poller()
         poller.register(self.router, zmq.POLLIN)

@@ -103,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
         reply = service.handle(protocol.Request(0, "run_scenario", {"scenario": text, "filename": settings["scenario"]}))
         if reply is None or not reply.ok:
             raise CliError(f"scenario refused: {reply.error.message if reply else 'no reply'}")
+    service.warm_up()
     signal.signal(signal.SIGTERM, lambda *_: service.stop())
     signal.signal(signal.SIGINT, lambda *_: service.stop())
     print(f"motion server: publishing on {service.pub_endpoint}, commands on {service.cmd_endpoint}, "
