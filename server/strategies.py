@@ -69,8 +69,12 @@ STRATEGIES: dict[str, Strategy] = {
         description="thumb and index fingertips; the other fingers tucked"),
     "tripod": Strategy(
         "tripod", ("thumb", "index", "middle"),
-        MappingProxyType({"thumb_pivot": -65.0, "thumb_abduct": -18.0, "index_pivot": -5.0, "middle_pivot": 5.0,
-                          **_tucked("ring", "pinky")}),
+        # the thumb opposed, fully palmar and extended at its CMC: a cage ~7 cm wide
+        # between the thumb pad and the finger pads, so the largest sphere Table 1 gives
+        # the tripod (5.7 cm) fits before the fingers close and the hand need not back
+        # off past the fingertips
+        MappingProxyType({"thumb_pivot": -55.0, "thumb_abduct": -30.0, "thumb_fl1": 10.0, "index_pivot": -5.0,
+                          "middle_pivot": 5.0, **_tucked("ring", "pinky")}),
         MappingProxyType({**_finger_rates(["index", "middle"], 1.0, 0.6, 0.3), **_THUMB_PRECISION}),
         description="thumb, index and middle fingertips around a small round object"),
     "lateral": Strategy(
@@ -92,9 +96,13 @@ STRATEGIES: dict[str, Strategy] = {
         palm=True, description="all fingers and the palm around the object"),
     "disk": Strategy(
         "disk", ALL_FINGERS,
-        MappingProxyType({"thumb_pivot": -70.0, "thumb_abduct": -20.0, "index_pivot": 15.0, "middle_pivot": 5.0,
-                          "ring_pivot": -8.0, "pinky_pivot": -15.0}),
-        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 0.6, 0.5), **_THUMB_PRECISION}),
+        # the thumb only a third opposed and extended at its CMC, in the palm plane, so
+        # that it starts outside the disc and comes round onto it by opposing (its pivot
+        # closes) instead of landing on the face from above
+        MappingProxyType({"thumb_pivot": -30.0, "thumb_abduct": 0.0, "thumb_fl1": 10.0, "index_pivot": 15.0,
+                          "middle_pivot": 5.0, "ring_pivot": -8.0, "pinky_pivot": -15.0}),
+        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 0.6, 0.5), "thumb_pivot": 0.5, "thumb_fl2": 0.2,
+                          "thumb_fl3": 0.1}),
         description="all fingers spread around the rim of a disc"),
 }
 
