@@ -106,6 +106,20 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
     if strategy_name == "disk":  # the disc under the middle of the spread fingers
         point = np.array([0.30 * L, 0.0, 0.0])
         return _HandShape(local, spheres[idx, 3].copy(), point, point, 0.0, np.array([0.0, 0.0, -1.0]))
+    if strategy_name == "lateral":
+        # the block's -Y face against the thumb pad, its +Y face toward the index's side:
+        # centre half a size past the pad along Y, and along X half a size past the point
+        # just short of the pad's front (the thumb closes toward +X+Y and lands on the
+        # block's edge there); in front of the palm. The hand backs off out of the palm.
+        names = [model.sensor_names[i] for i in idx]
+        t = names.index(prefix + "thumb_tip")
+        pad = local[t] + spheres[idx[t], 3] * np.array([1.0, -thumb_side, 0.0])
+        closed_point = pad + np.array([-0.004, 0.0005 * -thumb_side, -0.018])
+        # grasp_point(size) = closed + size / 2 along (X, toward the index, Z) for any
+        # block up to half a hand length (past one hand's span: Table 1 sends those to two)
+        span = 0.5 * L
+        open_point = closed_point + span / 2 * np.array([1.0, -thumb_side, 1.0])
+        return _HandShape(local, spheres[idx, 3].copy(), open_point, closed_point, span, np.array([0.0, 0.0, -1.0]))
     # precision grips: close on nothing and see where the fingertips meet
     closed = close_hands([ClosingHand(model, side, strategy, q)]).hands[0]
     meet = [c.point for c in closed.contacts if c.target.startswith("sensor:") and c.finger in strategy.fingers]

@@ -78,13 +78,15 @@ STRATEGIES: dict[str, Strategy] = {
         MappingProxyType({**_finger_rates(["index", "middle"], 1.0, 0.6, 0.3), **_THUMB_PRECISION}),
         description="thumb, index and middle fingertips around a small round object"),
     "lateral": Strategy(
-        "lateral", ("thumb", "index", "middle"),
-        # a block between the thumb pad and the side of the index (and the middle behind
-        # it): the thumb opposed and wide, the fingers nearly straight
-        MappingProxyType({"thumb_pivot": -75.0, "thumb_abduct": 10.0, "index_fl1": -10.0, "middle_fl1": -10.0,
-                          "index_pivot": -10.0, **_tucked("ring", "pinky")}),
-        MappingProxyType({"index_fl1": 0.4, "index_fl2": 0.4, "index_fl3": 0.3, "middle_fl1": 0.4,
-                          "middle_fl2": 0.4, "middle_fl3": 0.3, **_THUMB_PRECISION}),
+        "lateral", ("thumb", "index"),
+        # a key grip: the index curled with its radial side turned toward the thumb
+        # (pivoted away from it), the thumb in the palm plane, lifted palmar and extended
+        # at its CMC so that ~6 cm open between its pad and the index; the thumb closes
+        # across, the index curls on. The other fingers are tucked out of the way.
+        MappingProxyType({"thumb_pivot": 0.0, "thumb_abduct": -20.0, "thumb_fl1": 10.0, "index_fl1": -30.0,
+                          "index_fl2": -60.0, "index_pivot": -20.0, "middle_pivot": -15.0,
+                          **_tucked("middle", "ring", "pinky")}),
+        MappingProxyType({"index_fl2": 0.3, "index_fl3": 0.3, **_THUMB_PRECISION}),
         description="thumb pad against the side of the index"),
     "wrap": Strategy(
         "wrap", ALL_FINGERS,
