@@ -114,7 +114,7 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
         names = [model.sensor_names[i] for i in idx]
         t = names.index(prefix + "thumb_tip")
         pad = local[t] + spheres[idx[t], 3] * np.array([1.0, -thumb_side, 0.0])
-        closed_point = pad + np.array([-0.004, 0.0005 * -thumb_side, -0.018])
+        closed_point = pad + np.array([-0.004, 0.0005 * -thumb_side, -0.026])
         # grasp_point(size) = closed + size / 2 along (X, toward the index, Z) for any
         # block up to half a hand length (past one hand's span: Table 1 sends those to two)
         span = 0.5 * L
