@@ -20,22 +20,42 @@ def at(x, y, z):
     return T
 
 
-HOLDING = [  # (shape, params, position) that our hand holds in force closure today
-    ("cube", {"size": 0.02}, (0.4, -0.18, 1.0)),
-    ("cube", {"size": 0.04}, (0.4, -0.18, 1.0)),
-    ("sphere", {"radius": 0.005}, (0.4, -0.18, 1.0)),
-    ("sphere", {"radius": 0.01}, (0.4, -0.18, 1.0)),
-    ("sphere", {"radius": 0.02}, (0.4, -0.18, 1.0)),
-    ("sphere", {"radius": 0.03}, (0.4, -0.18, 1.0)),
-    ("cylinder", {"radius": 0.035, "height": 0.15}, (0.4, -0.18, 1.0)),
-    ("cylinder", {"radius": 0.012, "height": 0.15}, (0.4, -0.18, 1.0)),
-    ("frustum", {"bottom_radius": 0.04, "top_radius": 0.012, "height": 0.25}, (0.4, -0.18, 1.0)),
+ONE = (0.4, -0.18, 1.0)  # within one hand's reach, right of the body
+TWO = (0.45, 0.0, 1.0)  # in front of the body, for two-hand grasps
+
+HOLDING = [  # (shape, params, position): issue 5's standard set, as benchmarks/grasp_quality.py runs it
+    ("cube", {"size": 0.02}, ONE),
+    ("cube", {"size": 0.04}, ONE),
+    ("cube", {"size": 0.06}, ONE),  # lateral
+    ("cube", {"size": 0.10}, TWO),  # two hands
+    ("sphere", {"radius": 0.005}, ONE),
+    ("sphere", {"radius": 0.01}, ONE),
+    ("sphere", {"radius": 0.02}, ONE),  # tripod
+    ("sphere", {"radius": 0.03}, ONE),
+    ("sphere", {"radius": 0.04}, ONE),
+    ("sphere", {"radius": 0.06}, TWO),  # two hands
+    ("cylinder", {"radius": 0.035, "height": 0.15}, ONE),
+    ("cylinder", {"radius": 0.012, "height": 0.15}, ONE),
+    ("cylinder", {"radius": 0.04, "height": 0.02}, ONE),  # a disc: disk
+    ("frustum", {"bottom_radius": 0.04, "top_radius": 0.012, "height": 0.25}, ONE),
+    ("mesh", {"icosphere_radius": 0.025}, ONE),  # tripod on a mesh
 ]
+# Not held: the 8 cm cube, for which Table 1 asks a lateral grip; no posture of this hand
+# opens 8 cm between the thumb pad and the side of the index (docs/sensors.md).
+
+
+def build(shape, params, where):
+    if shape == "mesh":
+        import trimesh
+
+        m = trimesh.creation.icosphere(subdivisions=3, radius=params["icosphere_radius"])
+        return make_object("mesh", {"vertices": m.vertices.tolist(), "faces": m.faces.tolist()}, at(*where))
+    return make_object(shape, params, at(*where))
 
 
 @pytest.mark.parametrize("shape,params,where", HOLDING)
 def test_standard_grasps_hold_without_penetration(model, shape, params, where):
-    obj = make_object(shape, params, at(*where))
+    obj = build(shape, params, where)
     out = grasp(model, obj)
     assert out.reachable
     assert out.max_penetration() <= PENETRATION_TOLERANCE
@@ -48,6 +68,29 @@ def test_standard_grasps_hold_without_penetration(model, shape, params, where):
     assert out.holds, out.reason
     if out.decision.strategy in ("tripod", "wrap", "disk"):
         assert out.quality.force_closure  # hard fingers too, at mu = 0.5
+
+
+@pytest.mark.parametrize("size", [0.058, 0.062])
+@pytest.mark.parametrize("side_y", [-0.18, 0.18])
+def test_lateral_is_thumb_pad_against_the_side_of_the_index(model, size, side_y):
+    """Either hand: the block is held by the thumb's distal phalanx on one face and the
+    index on the opposite face, the index touching with its radial side (the contact
+    normal along the index's flexion axis, not its pad)."""
+    obj = make_object("cube", {"size": size}, at(0.4, side_y, 1.0))
+    out = grasp(model, obj)
+    assert out.decision.strategy == "lateral" and out.holds, out.reason
+    contacts = out.object_contacts()
+    thumb = [c for c in contacts if c.finger == "thumb"]
+    index = [c for c in contacts if c.finger == "index"]
+    assert {c.finger for c in contacts} == {"thumb", "index"}
+    assert any(c.sensor.endswith(("thumb_tip", "thumb_distal_mid")) for c in thumb)
+    pose = out.frames[0].pose
+    thumb_side = -1.0 if out.frames[0].side == "right" else 1.0  # hand-centre Y of the thumb
+    # the index touches the face turned away from the thumb (the object's normal points
+    # away from the thumb, at the index's side), at most near that face's edge; a pad
+    # contact would have its normal along the palm normal (Z)
+    toward_index = np.array([pose[:3, :3].T @ c.normal for c in index])[:, 1] * -thumb_side
+    assert np.all(toward_index > 0.2) and np.any(toward_index > 0.9)
 
 
 def test_strategy_override(model):
