@@ -110,3 +110,50 @@ def test_other_obstacles_are_respected(model):
     wall = make_object("box", {"extents": [0.3, 0.3, 0.01]}, at(0.4, -0.18, 0.915))
     out = grasp(model, obj, obstacles=[wall], obstacle_names=["table"])
     assert out.max_penetration() <= PENETRATION_TOLERANCE
+
+
+def test_no_posture_opens_8_cm_between_the_thumb_pad_and_the_side_of_the_index(model):
+    """Why the 8 cm cube is not in HOLDING: over a grid of every thumb (pivot, abduct,
+    fl1) and index (pivot, fl1, fl2, fl3) DOF within its limits, the free gap between the
+    thumb pad (tip, distal sensors) and the nearest index sensor, counted only where the
+    pad lies within 45 degrees of that sensor's radial side, stays below 8 cm (7.7 cm at
+    the extremes: thumb fully opposed and dorsal, index hyperextended at its MCP). When
+    the hand model changes so that this fails, try the 8 cm cube again."""
+    import itertools
+
+    from server.kinematics import forward_kinematics, sensor_spheres
+
+    def spheres(values):
+        q = model.rest_posture()
+        q[model.hand_dofs("right")] = 0.0
+        for name, v in values.items():
+            q[model.dof("r_" + name)] = v
+        f = forward_kinematics(model, model.clamp(model.apply_couplings(q)))
+        radial = np.array([f.rotations[j] @ [1.0, 0.0, 0.0] for j in model.sensor_joint])  # body +X: toward the thumb
+        return sensor_spheres(model, f), radial
+
+    def grid(name, step):
+        lo, hi = model.dof_limits[model.dof("r_" + name)]
+        return np.arange(lo, hi + 1e-9, step)
+
+    pad = [model.sensor("r_thumb_tip"), model.sensor("r_thumb_distal_mid")]
+    index = [i for i, n in enumerate(model.sensor_names) if n.startswith("r_index_")]
+    thumbs = np.array([spheres(dict(thumb_pivot=a, thumb_abduct=b, thumb_fl1=c))[0][pad] for a, b, c in
+                       itertools.product(grid("thumb_pivot", 7.5), grid("thumb_abduct", 7.5), grid("thumb_fl1", 5))])
+    fingers = [spheres(dict(index_pivot=a, index_fl1=b, index_fl2=c, index_fl3=d)) for a, b, c, d in
+               itertools.product(grid("index_pivot", 10), grid("index_fl1", 20), grid("index_fl2", 22),
+                                 grid("index_fl3", 45))]
+    centres = np.array([s[index] for s, _ in fingers])  # (p, k, 4)
+    sides = np.array([r[index] for _, r in fingers])  # (p, k, 3)
+    largest = 0.0
+    for t in thumbs:  # (2, 4)
+        v = t[None, :, None, :3] - centres[:, None, :, :3]  # (p, 2, k, 3)
+        dist = np.linalg.norm(v, axis=-1)
+        gap = dist - t[None, :, None, 3] - centres[:, None, :, 3]
+        near = gap.argmin(axis=2)  # (p, 2)
+        cos = np.einsum("pijk,pjk->pij", v, sides) / dist
+        facing = np.take_along_axis(cos, near[..., None], 2)[..., 0] >= np.cos(np.radians(45.0))
+        ok = facing.all(axis=1)
+        if ok.any():
+            largest = max(largest, float(gap.min(axis=(1, 2))[ok].max()))
+    assert 0.06 < largest < 0.08, largest
