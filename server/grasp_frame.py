@@ -107,10 +107,13 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
         point = np.array([0.30 * L, 0.0, 0.0])
         return _HandShape(local, spheres[idx, 3].copy(), point, point, 0.0, np.array([0.0, 0.0, -1.0]))
     if strategy_name == "lateral":
-        # the block's -Y face against the thumb pad, its +Y face toward the index's side:
-        # centre half a size past the pad along Y, and along X half a size past the point
-        # just short of the pad's front (the thumb closes toward +X+Y and lands on the
-        # block's edge there); in front of the palm. The hand backs off out of the palm.
+        # a key grip: the block's thumb-side face on the thumb pad, its opposite face
+        # toward the index's radial side. The anchor is the pad (the thumb-tip sensor
+        # moved by its radius toward the fingertips and the index), 4 mm back along the
+        # fingers and 2.6 cm toward the palm; the centre is half a size past it along X,
+        # toward the index and out of the palm. The thumb closes toward the fingertips as
+        # much as toward the index, so its pad meets the block near the block's back
+        # edge. Offsets chosen by a scan over 5.7-6.4 cm cubes (docs/sensors.md).
         names = [model.sensor_names[i] for i in idx]
         t = names.index(prefix + "thumb_tip")
         pad = local[t] + spheres[idx[t], 3] * np.array([1.0, -thumb_side, 0.0])
@@ -134,7 +137,7 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
         nearest.append(local[own[int(np.argmin(np.linalg.norm(local[own] - thumb_tip, axis=1)))]])
     open_point = (thumb_tip + np.mean(nearest, axis=0)) / 2
     aperture = float(np.linalg.norm(thumb_tip - np.mean(nearest, axis=0)))
-    closed_point = ((np.mean(meet, axis=0) - p) @ R) if meet and strategy_name != "lateral" else open_point
+    closed_point = ((np.mean(meet, axis=0) - p) @ R) if meet else open_point
     # back off along the fingers, so the object slides out between the fingertips
     back = np.array([-1.0, 0.0, 0.0])
     return _HandShape(local, spheres[idx, 3].copy(), open_point, closed_point, aperture, back)
