@@ -106,6 +106,23 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
     if strategy_name == "disk":  # the disc under the middle of the spread fingers
         point = np.array([0.30 * L, 0.0, 0.0])
         return _HandShape(local, spheres[idx, 3].copy(), point, point, 0.0, np.array([0.0, 0.0, -1.0]))
+    if strategy_name == "lateral":
+        # a key grip: the block's thumb-side face on the thumb pad, its opposite face
+        # toward the index's radial side. The anchor is the pad (the thumb-tip sensor
+        # moved by its radius toward the fingertips and the index), 4 mm back along the
+        # fingers and 2.6 cm toward the palm; the centre is half a size past it along X,
+        # toward the index and out of the palm. The thumb closes toward the fingertips as
+        # much as toward the index, so its pad meets the block near the block's back
+        # edge. Offsets chosen by a scan over 5.7-6.4 cm cubes (docs/sensors.md).
+        names = [model.sensor_names[i] for i in idx]
+        t = names.index(prefix + "thumb_tip")
+        pad = local[t] + spheres[idx[t], 3] * np.array([1.0, -thumb_side, 0.0])
+        closed_point = pad + np.array([-0.004, 0.0005 * -thumb_side, -0.026])
+        # grasp_point(size) = closed + size / 2 along (X, toward the index, Z) for any
+        # block up to half a hand length (past one hand's span: Table 1 sends those to two)
+        span = 0.5 * L
+        open_point = closed_point + span / 2 * np.array([1.0, -thumb_side, 1.0])
+        return _HandShape(local, spheres[idx, 3].copy(), open_point, closed_point, span, np.array([0.0, 0.0, -1.0]))
     # precision grips: close on nothing and see where the fingertips meet
     closed = close_hands([ClosingHand(model, side, strategy, q)]).hands[0]
     meet = [c.point for c in closed.contacts if c.target.startswith("sensor:") and c.finger in strategy.fingers]
@@ -120,7 +137,7 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
         nearest.append(local[own[int(np.argmin(np.linalg.norm(local[own] - thumb_tip, axis=1)))]])
     open_point = (thumb_tip + np.mean(nearest, axis=0)) / 2
     aperture = float(np.linalg.norm(thumb_tip - np.mean(nearest, axis=0)))
-    closed_point = ((np.mean(meet, axis=0) - p) @ R) if meet and strategy_name != "lateral" else open_point
+    closed_point = ((np.mean(meet, axis=0) - p) @ R) if meet else open_point
     # back off along the fingers, so the object slides out between the fingertips
     back = np.array([-1.0, 0.0, 0.0])
     return _HandShape(local, spheres[idx, 3].copy(), open_point, closed_point, aperture, back)

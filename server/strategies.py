@@ -69,18 +69,24 @@ STRATEGIES: dict[str, Strategy] = {
         description="thumb and index fingertips; the other fingers tucked"),
     "tripod": Strategy(
         "tripod", ("thumb", "index", "middle"),
-        MappingProxyType({"thumb_pivot": -65.0, "thumb_abduct": -18.0, "index_pivot": -5.0, "middle_pivot": 5.0,
-                          **_tucked("ring", "pinky")}),
+        # the thumb opposed, fully palmar and extended at its CMC: a cage ~7 cm wide
+        # between the thumb pad and the finger pads, so the largest sphere Table 1 gives
+        # the tripod (5.7 cm) fits before the fingers close and the hand need not back
+        # off past the fingertips
+        MappingProxyType({"thumb_pivot": -55.0, "thumb_abduct": -30.0, "thumb_fl1": 10.0, "index_pivot": -5.0,
+                          "middle_pivot": 5.0, **_tucked("ring", "pinky")}),
         MappingProxyType({**_finger_rates(["index", "middle"], 1.0, 0.6, 0.3), **_THUMB_PRECISION}),
         description="thumb, index and middle fingertips around a small round object"),
     "lateral": Strategy(
-        "lateral", ("thumb", "index", "middle"),
-        # a block between the thumb pad and the side of the index (and the middle behind
-        # it): the thumb opposed and wide, the fingers nearly straight
-        MappingProxyType({"thumb_pivot": -75.0, "thumb_abduct": 10.0, "index_fl1": -10.0, "middle_fl1": -10.0,
-                          "index_pivot": -10.0, **_tucked("ring", "pinky")}),
-        MappingProxyType({"index_fl1": 0.4, "index_fl2": 0.4, "index_fl3": 0.3, "middle_fl1": 0.4,
-                          "middle_fl2": 0.4, "middle_fl3": 0.3, **_THUMB_PRECISION}),
+        "lateral", ("thumb", "index"),
+        # a key grip: the index curled with its radial side turned toward the thumb
+        # (pivoted away from it), the thumb in the palm plane, lifted palmar and extended
+        # at its CMC so that ~6 cm open between its pad and the index; the thumb closes
+        # across, the index curls on. The other fingers are tucked out of the way.
+        MappingProxyType({"thumb_pivot": 0.0, "thumb_abduct": -20.0, "thumb_fl1": 10.0, "index_fl1": -30.0,
+                          "index_fl2": -60.0, "index_pivot": -20.0, "middle_pivot": -15.0,
+                          **_tucked("middle", "ring", "pinky")}),
+        MappingProxyType({"index_fl2": 0.3, "index_fl3": 0.3, **_THUMB_PRECISION}),
         description="thumb pad against the side of the index"),
     "wrap": Strategy(
         "wrap", ALL_FINGERS,
@@ -92,10 +98,14 @@ STRATEGIES: dict[str, Strategy] = {
         palm=True, description="all fingers and the palm around the object"),
     "disk": Strategy(
         "disk", ALL_FINGERS,
-        MappingProxyType({"thumb_pivot": -70.0, "thumb_abduct": -20.0, "index_pivot": 15.0, "middle_pivot": 5.0,
-                          "ring_pivot": -8.0, "pinky_pivot": -15.0}),
-        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 0.6, 0.5), **_THUMB_PRECISION}),
-        description="all fingers spread around the rim of a disc"),
+        # the thumb only a third opposed and extended at its CMC, in the palm plane, so
+        # that it starts outside the disc and comes round onto it by opposing (its pivot
+        # closes) instead of landing on the face from above
+        MappingProxyType({"thumb_pivot": -30.0, "thumb_abduct": 0.0, "thumb_fl1": 10.0, "index_pivot": 15.0,
+                          "middle_pivot": 5.0, "ring_pivot": -8.0, "pinky_pivot": -15.0}),
+        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 0.6, 0.5), "thumb_pivot": 0.5, "thumb_fl2": 0.2,
+                          "thumb_fl3": 0.1}),
+        description="all fingers spread over a disc, the thumb coming round onto it from the side"),
 }
 
 
