@@ -44,6 +44,12 @@ SMALL_PER_L = 0.30
 TWO_FINGERS = 2.0
 #: A cylinder is a disc when its height is at most this fraction of its diameter.
 DISC_HEIGHT_RATIO = 0.3
+#: The widest block that fits between the thumb pad and the side of the index (6.2 cm
+#: for a 19 cm hand). Measured on our hand model: a search over every thumb and index
+#: posture within the limits finds no opening wider than ~7 cm with the pad facing the
+#: index's side, and the lateral grip holds cubes up to 6.4 cm (docs/sensors.md).
+#: A block wider than this does not "fit between thumb and fingers": two hands.
+LATERAL_MAX_PER_L = 0.33
 
 
 class DecisionError(ServerError):
@@ -59,12 +65,14 @@ class HandMeasures:
     two_finger_span: float
     small: float
     one_hand_span: float
+    lateral_max: float
 
     @classmethod
     def from_model(cls, model: ActorModel) -> "HandMeasures":
         L = model.hand_length
         breadth = 2.0 * A.FINGERS["index"][3] * L
-        return cls(L, breadth, TWO_FINGERS * breadth, SMALL_PER_L * L, ONE_HAND_SPAN_PER_L * L)
+        return cls(L, breadth, TWO_FINGERS * breadth, SMALL_PER_L * L, ONE_HAND_SPAN_PER_L * L,
+                   LATERAL_MAX_PER_L * L)
 
 
 @dataclass(frozen=True)
@@ -131,7 +139,11 @@ def decide_primitive(shape: str, params: dict, m: HandMeasures, part: str | None
         if span <= m.small:
             return _decision(shape, "small", measure, span, "small", m, "pinch", bounding=bounding,
                              why=f"small {shape} ({span * 100:.1f} cm <= {m.small * 100:.1f} cm): pinch")
-        return _decision(shape, "large", measure, span, "one_hand_span", m, "lateral", bounding=bounding,
+        if span > m.lateral_max:  # too wide for the thumb-index opening: too large for one hand
+            return GraspDecision(shape, "too_large", measure, span, "lateral_max", m.lateral_max, "wrap", 2, None,
+                                 bounding, f"{shape} of {span * 100:.1f} cm does not fit between thumb and fingers "
+                                 f"({m.lateral_max * 100:.1f} cm): two hands")
+        return _decision(shape, "large", measure, span, "lateral_max", m, "lateral", bounding=bounding,
                          why=f"{shape} of {span * 100:.1f} cm fits between thumb and fingers: lateral")
     if shape == "sphere":
         d = 2 * params["radius"]

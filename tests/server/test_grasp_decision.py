@@ -17,7 +17,7 @@ def m():
 def test_thresholds_derive_from_the_hand(m):
     big = HandMeasures.from_model(build_model(1.75, 0.22))
     assert big.small > m.small and big.one_hand_span > m.one_hand_span
-    assert m.two_finger_span < m.small < m.one_hand_span
+    assert m.two_finger_span < m.small < m.lateral_max < m.one_hand_span
 
 
 def around(value):
@@ -28,10 +28,10 @@ def test_cube_rows(m):
     below, above = around(m.small)
     assert decide_primitive("cube", {"size": below}, m).strategy == "pinch"  # small -> pinch
     assert decide_primitive("cube", {"size": above}, m).strategy == "lateral"  # fits between thumb and fingers
-    below, above = around(m.one_hand_span)
+    below, above = around(m.lateral_max)  # fits between thumb and fingers, or not
     assert decide_primitive("cube", {"size": below}, m).strategy == "lateral"
     two = decide_primitive("cube", {"size": above}, m)
-    assert two.hands == 2 and two.size_class == "too_large"
+    assert two.hands == 2 and two.size_class == "too_large" and two.threshold == "lateral_max"
 
 
 def test_sphere_rows(m):

@@ -31,7 +31,7 @@ def open_hand_clearance(model, obj, frame, strategy):
 
 
 SHAPES = [
-    ("cube", {"size": 0.05}), ("cube", {"size": 0.08}), ("box", {"extents": [0.04, 0.09, 0.12]}),
+    ("cube", {"size": 0.05}), ("cube", {"size": 0.06}), ("box", {"extents": [0.04, 0.09, 0.12]}),
     ("sphere", {"radius": 0.02}), ("sphere", {"radius": 0.04}), ("cylinder", {"radius": 0.035, "height": 0.15}),
     ("cylinder", {"radius": 0.012, "height": 0.15}), ("cylinder", {"radius": 0.04, "height": 0.02}),
     ("frustum", {"bottom_radius": 0.04, "top_radius": 0.012, "height": 0.25}),
@@ -90,7 +90,7 @@ def test_large_sphere_frame_ends_near_the_surface(model, search):
 
 
 def test_thumb_on_a_visible_face(model, search):
-    obj = make_object("cube", {"size": 0.08}, at(0.4, -0.18, 1.0))
+    obj = make_object("cube", {"size": 0.06}, at(0.4, -0.18, 1.0))
     fr = search.plan(obj, decide(obj, HandMeasures.from_model(model)), model.rest_posture())[0]
     assert fr.thumb_visible
     thumb_dir = -fr.pose[:3, 1]  # right hand: the thumb is on -Y of the hand-center frame
