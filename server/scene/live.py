@@ -1,77 +1,134 @@
 """Live-driven hands (a glove): fingers move toward the glove's flexion only as far as
 their sensors stay out of everything (DESIGN.md: approach, then contact with glove
-flexion blocked by contacts). Pure functions on an :class:`~server.scene.actors.Actor`."""
+flexion blocked by contacts). Pure functions on an :class:`~server.scene.actors.Actor`.
+
+Speed (docs/performance.md): this runs for every glove frame, so the per-finger work is
+batched. A finger's own sensors move only with its own DOFs and the wrist (the palm's
+metacarpus DOF is moved last, after every finger has been tested with it unchanged), so
+testing each finger with the others at their start is the same as testing them one
+after another: all fingers' 9 probe fractions go through one FK call and one query per
+obstacle, and the blocked fingers' refinements through a second one.
+"""
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
-from server.model import FINGER_NAMES, HAND_DOFS, PREFIX
+from server.model import FINGER_NAMES, HAND_DOFS, PREFIX, ActorModel
 from server.scene.actors import Actor
 from server.sensors import TOUCH_DISTANCE, hand_kinematics, hand_sensor_centres
 
 #: A finger may end this far (metres) inside something while blocked (bisection slack).
 BLOCK_TOLERANCE = 1e-4
+#: Fractions of the move tried first, then again between the last free and first blocked one.
+_FRACTIONS = np.linspace(0.0, 1.0, 9)
+_FRACTIONS.flags.writeable = False
+
+
+@lru_cache(maxsize=64)
+def finger_groups(model: ActorModel, side: str) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """Per finger (thumb, index … pinky, palm): (DOF indices, indices of its own sensors
+    among ``hand_kinematics(model, side).sensors``). Cached per model and side."""
+    hk = hand_kinematics(model, side)
+    names = [model.sensor_names[i] for i in hk.sensors]
+    prefix = PREFIX[side]
+    out = []
+    for finger in ("thumb",) + FINGER_NAMES + ("palm",):
+        if finger == "palm":
+            dofs = [model.dof(prefix + "metacarpus")]
+            own = [i for i, n in enumerate(names) if not any(
+                n.startswith(prefix + f + "_") for f in ("thumb",) + FINGER_NAMES)]
+        else:
+            dofs = [model.dof(prefix + d) for d in HAND_DOFS if d.startswith(finger + "_")]
+            own = [i for i, n in enumerate(names) if n.startswith(f"{prefix}{finger}_")]
+        d, o = np.array(dofs, dtype=np.int64), np.array(own, dtype=np.int64)
+        d.flags.writeable = o.flags.writeable = False
+        out.append((d, o))
+    return tuple(out)
+
+
+@lru_cache(maxsize=64)
+def _side_sensor_index(model: ActorModel, side: str) -> np.ndarray:
+    idx = model.side_sensors(side)
+    idx.flags.writeable = False
+    return idx
+
+
+def _free(hk, q0, q_goal, wrist_R, wrist_p, moves, obstacles, spheres) -> list[np.ndarray]:
+    """For each (dofs, own, fractions) in ``moves``: (len(fractions),) bool, the posture
+    with ``dofs`` that fraction of the way from q0 to q_goal keeps every sensor of
+    ``own`` out of every obstacle and static sphere (within BLOCK_TOLERANCE)."""
+    counts = [len(fr) for _, _, fr in moves]
+    trial = np.repeat(q0[None], sum(counts), axis=0)
+    row = 0
+    for (dofs, _, fr), n in zip(moves, counts):
+        trial[row:row + n, dofs] = q0[dofs] + fr[:, None] * (q_goal[dofs] - q0[dofs])
+        row += n
+    centres = hand_sensor_centres(hk, trial, wrist_R, wrist_p)  # (B, m, 3)
+    # the points each move must keep free, gathered for one query per obstacle
+    pts, rad, rows = [], [], []
+    row = 0
+    for (_, own, _), n in zip(moves, counts):
+        pts.append(centres[row:row + n][:, own].reshape(-1, 3))
+        rad.append(np.tile(hk.sensor_radius[own], n))
+        rows.append(np.repeat(np.arange(row, row + n), len(own)))
+        row += n
+    flat, r, owner = np.concatenate(pts), np.concatenate(rad), np.concatenate(rows)
+    bad = np.zeros(len(flat), bool)
+    for o in obstacles:
+        bad |= ~(o.query(flat).distance - r >= -BLOCK_TOLERANCE)
+    if len(spheres):
+        d = np.linalg.norm(flat[:, None, :] - spheres[None, :, :3], axis=-1) - r[:, None] - spheres[None, :, 3]
+        bad |= ~np.all(d >= -BLOCK_TOLERANCE, axis=1)
+    ok = np.ones(len(trial), bool)
+    ok[owner[bad]] = False
+    out, row = [], 0
+    for n in counts:
+        out.append(ok[row:row + n])
+        row += n
+    return out
 
 
 def blocked_fingers(a: Actor, side: str, q_goal: np.ndarray, obstacles, spheres: np.ndarray) -> None:
     """Move each finger of ``side`` from ``a.q`` toward ``q_goal`` as far as no sensor of
-    that finger goes into anything (bisection over the fraction of the move)."""
+    that finger goes into anything (bisection over the fraction of the move: 9 fractions,
+    then 9 between the last free and the first blocked one, 1/64 of the move). A finger
+    already inside something at its start does not move. Refreshes the actor."""
     hk = hand_kinematics(a.model, side)
     wrist_R = a.frames.rotations[hk.wrist]
     wrist_p = a.frames.positions[hk.wrist]
-    names = [a.model.sensor_names[i] for i in hk.sensors]
-    prefix = PREFIX[side]
     q0 = a.q.copy()
     q = q0.copy()
-    for finger in ("thumb",) + FINGER_NAMES + ("palm",):
-        if finger == "palm":
-            dofs = [a.model.dof(prefix + "metacarpus")]
-            own = np.array([i for i, n in enumerate(names) if not any(
-                n.startswith(prefix + f + "_") for f in ("thumb",) + FINGER_NAMES)])
-        else:
-            dofs = [a.model.dof(prefix + d) for d in HAND_DOFS if d.startswith(finger + "_")]
-            own = np.array([i for i, n in enumerate(names) if n.startswith(f"{prefix}{finger}_")])
-        dofs = np.array(dofs)
-        if np.allclose(q0[dofs], q_goal[dofs]):
-            continue
-        fractions = np.linspace(0.0, 1.0, 9)
-        lo, hi = 0.0, 1.0
-
-        def free(fr: np.ndarray) -> np.ndarray:
-            trial = np.repeat(q[None], len(fr), axis=0)
-            trial[:, dofs] = q0[dofs] + fr[:, None] * (q_goal[dofs] - q0[dofs])
-            c = hand_sensor_centres(hk, trial, wrist_R, wrist_p)[:, own]
-            r = hk.sensor_radius[own]
-            ok = np.ones(len(fr), bool)
-            flat = c.reshape(-1, 3)
-            for o in obstacles:
-                d = o.query(flat).distance.reshape(len(fr), -1) - r
-                ok &= np.all(d >= -BLOCK_TOLERANCE, axis=1)
-            if len(spheres):
-                d = np.linalg.norm(c[:, :, None, :] - spheres[None, None, :, :3], axis=-1) - r[None, :, None] \
-                    - spheres[None, None, :, 3]
-                ok &= np.all(d >= -BLOCK_TOLERANCE, axis=(1, 2))
-            return ok
-
-        ok = free(fractions)
-        if ok.all():
-            q[dofs] = q_goal[dofs]
-            continue
-        k = int(np.argmin(ok))  # first blocked fraction
-        lo, hi = fractions[k - 1] if k > 0 else 0.0, fractions[k]
-        if k == 0:  # already inside at the start: do not move this finger
-            continue
-        sub = lo + (hi - lo) * np.linspace(0.0, 1.0, 9)
-        ok2 = free(sub)
-        best = sub[int(np.flatnonzero(ok2)[-1])] if ok2.any() else lo
-        q[dofs] = q0[dofs] + best * (q_goal[dofs] - q0[dofs])
+    same = np.abs(q0 - q_goal) <= 1e-8 + 1e-5 * np.abs(q_goal)  # np.allclose, per DOF
+    groups = [(dofs, own) for dofs, own in finger_groups(a.model, side) if not same[dofs].all()]
+    if groups:
+        first = _free(hk, q0, q_goal, wrist_R, wrist_p, [(d, o, _FRACTIONS) for d, o in groups], obstacles, spheres)
+        refine = []
+        for (dofs, own), ok in zip(groups, first):
+            if ok.all():
+                q[dofs] = q_goal[dofs]
+                continue
+            k = int(np.argmin(ok))  # first blocked fraction
+            if k == 0:  # already inside at the start: do not move this finger
+                continue
+            lo, hi = _FRACTIONS[k - 1], _FRACTIONS[k]
+            refine.append((dofs, own, lo, lo + (hi - lo) * _FRACTIONS))
+        if refine:
+            second = _free(hk, q0, q_goal, wrist_R, wrist_p, [(d, o, sub) for d, o, _, sub in refine],
+                           obstacles, spheres)
+            for (dofs, _, lo, sub), ok2 in zip(refine, second):
+                best = sub[int(np.flatnonzero(ok2)[-1])] if ok2.any() else lo
+                q[dofs] = q0[dofs] + best * (q_goal[dofs] - q0[dofs])
     a.q = q
     a.refresh()
 
+
 def touching(a: Actor, side: str, obstacles, spheres: np.ndarray) -> np.ndarray:
     """Sensor indices of ``side`` (hand center excluded) within touch distance of anything."""
-    idx = np.array([i for i in a.model.side_sensors(side) if a.contact_mask[i]])
+    idx = _side_sensor_index(a.model, side)
+    idx = idx[a.contact_mask[idx]]
     s = a.spheres[idx]
     gap = np.full(len(idx), np.inf)
     for o in obstacles:

@@ -1,0 +1,102 @@
+"""The batched live finger blocking gives exactly the postures of the finger-by-finger
+bisection it replaced (kept here as the reference)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from server.command_schema import parse_command
+from server.model import FINGER_NAMES, HAND_DOFS, PREFIX
+from server.scene import Scene
+from server.scene import live
+from server.sensors import hand_kinematics, hand_sensor_centres
+
+
+def reference_blocked_fingers(a, side, q_goal, obstacles, spheres):
+    """The original one-finger-at-a-time bisection (returns the posture, no refresh)."""
+    hk = hand_kinematics(a.model, side)
+    wrist_R, wrist_p = a.frames.rotations[hk.wrist], a.frames.positions[hk.wrist]
+    names = [a.model.sensor_names[i] for i in hk.sensors]
+    prefix = PREFIX[side]
+    q0 = a.q.copy()
+    q = q0.copy()
+    for finger in ("thumb",) + FINGER_NAMES + ("palm",):
+        if finger == "palm":
+            dofs = [a.model.dof(prefix + "metacarpus")]
+            own = np.array([i for i, n in enumerate(names) if not any(
+                n.startswith(prefix + f + "_") for f in ("thumb",) + FINGER_NAMES)])
+        else:
+            dofs = [a.model.dof(prefix + d) for d in HAND_DOFS if d.startswith(finger + "_")]
+            own = np.array([i for i, n in enumerate(names) if n.startswith(f"{prefix}{finger}_")])
+        dofs = np.array(dofs)
+        if np.allclose(q0[dofs], q_goal[dofs]):
+            continue
+        fractions = np.linspace(0.0, 1.0, 9)
+
+        def free(fr):
+            trial = np.repeat(q[None], len(fr), axis=0)
+            trial[:, dofs] = q0[dofs] + fr[:, None] * (q_goal[dofs] - q0[dofs])
+            c = hand_sensor_centres(hk, trial, wrist_R, wrist_p)[:, own]
+            r = hk.sensor_radius[own]
+            ok = np.ones(len(fr), bool)
+            flat = c.reshape(-1, 3)
+            for o in obstacles:
+                d = o.query(flat).distance.reshape(len(fr), -1) - r
+                ok &= np.all(d >= -live.BLOCK_TOLERANCE, axis=1)
+            if len(spheres):
+                d = np.linalg.norm(c[:, :, None, :] - spheres[None, None, :, :3], axis=-1) - r[None, :, None] \
+                    - spheres[None, None, :, 3]
+                ok &= np.all(d >= -live.BLOCK_TOLERANCE, axis=(1, 2))
+            return ok
+
+        ok = free(fractions)
+        if ok.all():
+            q[dofs] = q_goal[dofs]
+            continue
+        k = int(np.argmin(ok))
+        if k == 0:
+            continue
+        lo, hi = fractions[k - 1], fractions[k]
+        sub = lo + (hi - lo) * np.linspace(0.0, 1.0, 9)
+        ok2 = free(sub)
+        best = sub[int(np.flatnonzero(ok2)[-1])] if ok2.any() else lo
+        q[dofs] = q0[dofs] + best * (q_goal[dofs] - q0[dofs])
+    return q
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_batched_blocking_equals_finger_by_finger(seed):
+    rng = np.random.default_rng(seed)
+    s = Scene(quality=False)
+    s.apply(parse_command("add_actor", {"name": "alice"}))
+    a = s.actors["alice"]
+    hc = a.hand_center("right")
+    centre = hc[:3, 3] + hc[:3, 2] * rng.uniform(0.02, 0.07) + hc[:3, 0] * rng.uniform(-0.02, 0.06)
+    shape = ["sphere", "box", "cylinder", "frustum"][seed % 4]
+    params = {"sphere": {"radius": 0.04}, "box": {"extents": [0.2, 0.03, 0.2]},
+              "cylinder": {"radius": 0.03, "height": 0.2},
+              "frustum": {"bottom_radius": 0.04, "top_radius": 0.02, "height": 0.15}}[shape]
+    s.apply(parse_command("add_object", {"name": "thing", "shape": shape, "params": params,
+                                         "position": centre.tolist()}))
+    dofs = a.model.hand_dofs("right")
+    lo, hi = a.model.dof_limits[dofs, 0], a.model.dof_limits[dofs, 1]
+    q_goal = a.q.copy()
+    q_goal[dofs] = lo + rng.uniform(0.0, 1.0, len(dofs)) * (hi - lo)
+    q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
+    obstacles = [s.get_object("thing")]
+    spheres = rng.uniform(-0.02, 0.02, (3, 4)) + np.append(centre, 0.03) if seed % 3 == 0 else np.zeros((0, 4))
+    expected = reference_blocked_fingers(a, "right", q_goal, obstacles, spheres)
+    live.blocked_fingers(a, "right", q_goal, obstacles, spheres)
+    np.testing.assert_array_equal(a.q, expected)
+
+
+def test_finger_groups_cover_the_hand_dofs_and_sensors_once():
+    s = Scene(quality=False)
+    s.apply(parse_command("add_actor", {"name": "alice"}))
+    m = s.actors["alice"].model
+    groups = live.finger_groups(m, "right")
+    dofs = np.concatenate([d for d, _ in groups])
+    own = np.concatenate([o for _, o in groups])
+    assert len(set(dofs.tolist())) == len(dofs)
+    assert sorted(own.tolist()) == list(range(len(hand_kinematics(m, "right").sensors)))
