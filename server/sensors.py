@@ -25,7 +25,7 @@ from typing import Sequence
 import numpy as np
 
 from server.errors import ServerError
-from server import hand_kernel
+from server import hand_kernel, primitive_kernel
 from server.kinematics import forward_kinematics
 from server.model import FINGER_NAMES, PREFIX, ActorModel
 from server.proximity import sphere_query
@@ -164,6 +164,25 @@ def _finger_of(name: str) -> str:
     return "palm"
 
 
+@lru_cache(maxsize=64)
+def _hand_layout(m: ActorModel, side: str):
+    """Per-hand constants (cached; treat as read-only): sensor names, finger of each
+    sensor, the DOFs that move each sensor (the blocking rule's "articulations above
+    it") and the within-hand pair mask before the start posture's overlaps are removed."""
+    hk = hand_kinematics(m, side)
+    names = [m.sensor_names[s] for s in hk.sensors]
+    finger = np.array([_finger_of(n) for n in names])
+    blocks = [m.dof_ancestors(int(m.sensor_joint[s])) for s in hk.sensors]
+    fi = _FINGER_INDEX(finger)
+    mask = (finger[:, None] != finger[None]) & ~_NEIGHBOURS[fi[:, None], fi[None]]
+    mask &= ~((finger[:, None] == "palm") & (finger[None] == "palm"))
+    # the thumb's metacarpal lies on the thenar eminence: never a contact
+    base = np.array([n.endswith(("_metacarpal_mid", "_thumb_mcp")) for n in names])
+    mask &= ~((base[:, None] & (finger[None] == "palm")) | ((finger[:, None] == "palm") & base[None]))
+    finger.flags.writeable = mask.flags.writeable = False
+    return names, finger, blocks, mask
+
+
 class _Hand:
     """Working state of one closing hand."""
 
@@ -182,13 +201,10 @@ class _Hand:
         self.moving[self.closing] = True
         self.moving &= self.q > self.lower + 1e-9
         self.stopped = {m.dof_names[d]: "limit" for d in self.closing if not self.moving[d]}
-        names = [m.sensor_names[s] for s in self.hk.sensors]
+        names, self.finger, self.blocks, self.pair_base = _hand_layout(m, spec.side)
         self.names = names
-        self.finger = np.array([_finger_of(n) for n in names])
         part = set(spec.strategy.fingers) | ({"palm"} if spec.strategy.palm else set())
         self.participates = np.array([f in part for f in self.finger])
-        # DOFs that move each sensor: the blocking rule's "articulations above it"
-        self.blocks = [m.dof_ancestors(int(m.sensor_joint[s])) for s in self.hk.sensors]
         self.active = np.zeros(len(names), bool)
         self.contacts: dict[int, Contact] = {}
         self.radius = self.hk.sensor_radius
@@ -263,13 +279,7 @@ def _sensor_pairs(work: list[_Hand]) -> dict[tuple[int, int], np.ndarray]:
             d = np.linalg.norm(start[a][:, None] - start[b][None], axis=-1)
             touching = d < ha.radius[:, None] + hb.radius[None] + TOUCH_DISTANCE
             if a == b:
-                mask = (ha.finger[:, None] != hb.finger[None]) & ~touching & ~_NEIGHBOURS[
-                    _FINGER_INDEX(ha.finger)[:, None], _FINGER_INDEX(hb.finger)[None]]
-                mask &= ~((ha.finger[:, None] == "palm") & (hb.finger[None] == "palm"))
-                # the thumb's metacarpal lies on the thenar eminence: never a contact
-                base = np.array([n.endswith(("_metacarpal_mid", "_thumb_mcp")) for n in ha.names])
-                mask &= ~((base[:, None] & (hb.finger[None] == "palm")) | ((ha.finger[:, None] == "palm") & base[None]))
-                mask = np.triu(mask, 1)
+                mask = np.triu(ha.pair_base & ~touching, 1)
             else:
                 mask = ~touching if _same_actor(ha, hb) else np.ones_like(touching)
             out[(a, b)] = mask
@@ -293,21 +303,26 @@ def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
     best = [np.full((k, len(h.names)), -1, dtype=np.int64) for h in work]  # target code
     points = [np.zeros((k, len(h.names), 3)) for h in work]
     normals = [np.zeros((k, len(h.names), 3)) for h in work]
-
-    def offer(i, g, code, pt, nrm):
-        better = g < gaps[i]
-        gaps[i] = np.where(better, g, gaps[i])
-        best[i] = np.where(better, code, best[i])
-        points[i] = np.where(better[..., None], pt, points[i])
-        normals[i] = np.where(better[..., None], nrm, normals[i])
+    # compiled offers update the arrays in place (keep the strictly smaller gap, so the
+    # first of equal targets wins, as the order objects, static spheres, sensor pairs)
+    specs = [primitive_kernel.primitive_spec(obj) for obj in objects]
 
     for i, h in enumerate(work):
-        flat = centres[i].reshape(-1, 3)
-        radii = np.broadcast_to(h.radius, (k, len(h.radius))).reshape(-1)
+        shape = (k, len(h.names))
+        out = (gaps[i], best[i], points[i], normals[i])
+        flat = None
         for o, obj in enumerate(objects):
+            if specs[o] is not None:
+                kind, prm, pose = specs[o]
+                primitive_kernel.offer_primitive(kind, prm, pose, centres[i], h.radius, o, *out)
+                continue
+            if flat is None:
+                flat = centres[i].reshape(-1, 3)
+                radii = np.broadcast_to(h.radius, shape).reshape(-1)
             dist, closest, normal = sphere_query(obj, flat, radii, TOUCH_DISTANCE)
             g = dist.reshape(k, -1) - h.radius
-            offer(i, g, o, closest.reshape(k, -1, 3), normal.reshape(k, -1, 3))
+            primitive_kernel.offer(*out, g, np.full(shape, o, dtype=np.int64), closest.reshape(k, -1, 3),
+                                   normal.reshape(k, -1, 3))
         if len(static):
             diff = centres[i][:, :, None, :] - static[None, None, :, :3]
             dist = np.linalg.norm(diff, axis=-1)
@@ -317,7 +332,7 @@ def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
             c = static[j]
             nrm = np.take_along_axis(diff, j[..., None, None].repeat(3, -1), 2)[:, :, 0] / np.maximum(
                 np.take_along_axis(dist, j[..., None], -1), 1e-12)
-            offer(i, g, 10_000 + j, c[..., :3] + nrm * c[..., 3:4], nrm)
+            primitive_kernel.offer(*out, g, (10_000 + j).astype(np.int64), c[..., :3] + nrm * c[..., 3:4], nrm)
     for (a, b), mask in pair_mask.items():
         if not mask.any():
             continue
@@ -325,12 +340,9 @@ def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
         ga, pa, gb, pb = hand_kernel.pair_gaps(centres[a], work[a].radius, centres[b], work[b].radius, sym)
         roles = ((a, b, ga, pa),) if a == b else ((a, b, ga, pa), (b, a, gb, pb))
         for side, other, g, partner in roles:
-            j = np.maximum(partner, 0)
-            t = np.arange(k)[:, None]
-            d_vec = centres[side] - centres[other][t, j]
-            u = d_vec / np.maximum(np.linalg.norm(d_vec, axis=-1), 1e-12)[..., None]  # from the partner toward us
-            contact = centres[other][t, j] + u * work[other].radius[j][..., None]
-            offer(side, g, 1_000_000 * (other + 1) + j, contact, u)
+            primitive_kernel.offer_partners(centres[side], centres[other], work[other].radius, g, partner,
+                                            1_000_000 * (other + 1), gaps[side], best[side], points[side],
+                                            normals[side])
 
     def info(i, t, s):
         code = int(best[i][t, s])
