@@ -27,6 +27,7 @@ import numpy as np
 from server.grasp_decision import GraspDecision, bounding_primitive
 from server.ik import ArmIK, IKResult
 from server.proximity import bounding_object, sphere_query
+from server.primitive_kernel import primitive_spec, spheres_collide
 from server.kinematics import forward_kinematics, sensor_spheres
 from server.model import PREFIX, ActorModel
 from server.strategies import get_strategy, preshape
@@ -203,6 +204,19 @@ def candidate_rotations(shape: str, params: dict, strategy: str) -> list[np.ndar
     return list(_AXIS_ALIGNED)
 
 
+#: Bisection steps of the retreat done per object query (2**levels - 1 points each).
+_BISECTION_LEVELS = 3
+
+
+@lru_cache(maxsize=64)
+def _local_rotations(shape: str, strategy: str) -> np.ndarray:
+    """(r, 3, 3) read-only :func:`candidate_rotations` (they depend on the shape and the
+    strategy only; building them costs more than the rest of a primitive's plan)."""
+    out = np.array(candidate_rotations(shape, {}, strategy), dtype=np.float64).reshape(-1, 3, 3)
+    out.flags.writeable = False
+    return out
+
+
 def _part_centre(shape: str, params: dict, decision: GraspDecision) -> np.ndarray:
     if shape == "frustum":
         h = params["height"]
@@ -234,7 +248,7 @@ class FrameSearch:
         shape, params, vol_pose = _grasp_volume(obj, decision)
         world_vol = obj.pose @ vol_pose
         centre = world_vol[:3, :3] @ _part_centre(shape, params, decision) + world_vol[:3, 3]
-        rotations = np.array([world_vol[:3, :3] @ R for R in candidate_rotations(shape, params, decision.strategy)])
+        rotations = world_vol[:3, :3] @ _local_rotations(shape, decision.strategy)
         if shape == "sphere":  # also the orientation nearest the current hand, aimed at the centre
             rotations = np.concatenate([rotations, self._aimed(centre, frames_now, sides)])
         per_side = {side: self._ranked(obj, decision, side, centre, rotations, frames_now) for side in sides}
@@ -297,9 +311,14 @@ class FrameSearch:
         """Per candidate (k,): the smallest back-off along ``back`` (k, 3) at which
         none of the open hand's sensors touches the object. All candidates share each
         object query: a coarse scan, then bisection of the first free interval."""
-        local = np.einsum("kij,mj->kmi", R, shape.centres)  # (k, m, 3) sensor offsets, world axes
+        local = np.ascontiguousarray(np.einsum("kij,mj->kmi", R, shape.centres))  # (k, m, 3) offsets, world axes
+        origin, back = np.ascontiguousarray(origin, dtype=np.float64), np.ascontiguousarray(back, dtype=np.float64)
 
         def colliding(ts: np.ndarray, solid=obj) -> np.ndarray:  # ts (k, s) -> (k, s) bool
+            spec = primitive_spec(solid)
+            if spec is not None:  # compiled, stops at the first touching sensor
+                return spheres_collide(*spec, origin, local, back, np.ascontiguousarray(ts, dtype=np.float64),
+                                       shape.radii)
             pts = origin[:, None, None, :] + local[:, None, :, :] + ts[:, :, None, None] * back[:, None, None, :]
             radii = np.broadcast_to(shape.radii, pts.shape[:-1]).reshape(-1)
             d = sphere_query(solid, pts.reshape(-1, 3), radii)[0].reshape(ts.shape + (-1,))
@@ -325,11 +344,28 @@ class FrameSearch:
             hi = ts[rows, first_free].copy()
             lo = np.where(first_free > 0, ts[rows, np.maximum(first_free - 1, 0)], 0.0)
             search = first_free > 0
-        for _ in range(RETREAT_BISECTIONS + (3 if obj.shape == "mesh" else 0) if search.any() else 0):
-            mid = 0.5 * (lo + hi)
-            hit = colliding(mid[:, None])[:, 0]
-            lo = np.where(search & hit, mid, lo)
-            hi = np.where(search & ~hit, mid, hi)
+        steps = RETREAT_BISECTIONS + (3 if obj.shape == "mesh" else 0) if search.any() else 0
+        while steps > 0:
+            # Several bisection steps per object query: every midpoint the next
+            # `levels` steps could ask for (a tree, heap order), then the same walk as
+            # one step at a time, so the result is that of plain bisection.
+            levels = min(_BISECTION_LEVELS, steps)
+            nodes = 2 ** levels - 1
+            t_lo, t_hi, mids = np.empty((k, nodes)), np.empty((k, nodes)), np.empty((k, nodes))
+            t_lo[:, 0], t_hi[:, 0] = lo, hi
+            for n in range(nodes):
+                mids[:, n] = 0.5 * (t_lo[:, n] + t_hi[:, n])
+                if 2 * n + 2 < nodes:  # children: free at the midpoint (hi = mid), hit (lo = mid)
+                    t_lo[:, 2 * n + 1], t_hi[:, 2 * n + 1] = t_lo[:, n], mids[:, n]
+                    t_lo[:, 2 * n + 2], t_hi[:, 2 * n + 2] = mids[:, n], t_hi[:, n]
+            hits = colliding(mids)
+            node = np.zeros(k, dtype=np.int64)
+            for _ in range(levels):
+                mid, hit = mids[rows, node], hits[rows, node]
+                lo = np.where(search & hit, mid, lo)
+                hi = np.where(search & ~hit, mid, hi)
+                node = 2 * node + 1 + hit
+            steps -= levels
         return hi
 
     def _solve(self, frame: GraspFrame, q: np.ndarray) -> GraspFrame:

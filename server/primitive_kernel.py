@@ -231,3 +231,32 @@ def offer_partners(c_side, c_other, r_other, g, partner, code_base, gaps, best, 
             points[t, s, 1] = c_other[t, j, 1] + uy * r_other[j]
             points[t, s, 2] = c_other[t, j, 2] + uz * r_other[j]
             normals[t, s, 0], normals[t, s, 1], normals[t, s, 2] = ux, uy, uz
+
+
+@njit(cache=True)
+def spheres_collide(kind, prm, pose, origin, local, back, ts, radii):
+    """(k, s) bool: does any sphere of candidate c, at offset ``ts[c, j]`` along
+    ``back[c]``, have its centre nearer than its radius to (or inside) the primitive?
+
+    Sphere centres are ``origin[c] + local[c, i] + ts[c, j] * back[c]`` (k, 3), (k, m, 3),
+    (k, 3) world, radii (m,); the grasp planner's retreat test. Stops at the first
+    colliding sphere of each (c, j)."""
+    k, s_count, m = ts.shape[0], ts.shape[1], local.shape[1]
+    out = np.zeros((k, s_count), np.bool_)
+    res = np.empty(7)
+    for c in range(k):
+        for j in range(s_count):
+            t = ts[c, j]
+            for i in range(m):
+                wx = origin[c, 0] + local[c, i, 0] + t * back[c, 0]
+                wy = origin[c, 1] + local[c, i, 1] + t * back[c, 1]
+                wz = origin[c, 2] + local[c, i, 2] + t * back[c, 2]
+                px, py, pz = wx - pose[0, 3], wy - pose[1, 3], wz - pose[2, 3]
+                x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
+                y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
+                z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
+                _local(kind, prm, x, y, z, res)
+                if res[0] < radii[i]:
+                    out[c, j] = True
+                    break
+    return out

@@ -4,7 +4,7 @@ A mesh is contained in its tightest bounding primitive, so a sphere whose centre
 farther from that primitive than its radius (plus a margin) cannot touch the mesh: the
 primitive's answer (a lower bound of the true distance) is enough there, and only the
 few spheres near the object pay for the exact mesh query. Other shapes are exact and
-cheap already and are queried directly.
+cheap already and are queried directly (compiled: server.primitive_kernel).
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ import numpy as np
 
 from server.grasp_decision import bounding_primitive
 from server.objects import make_object
+from server.primitive_kernel import primitive_spec
+from server.primitive_kernel import query as primitive_query
 
 _BOUNDS: dict[int, tuple] = {}
 
@@ -31,17 +33,29 @@ def bounding_object(obj):
     return solid
 
 
+def _query(obj, centres: np.ndarray):
+    """(distance, closest, normal) of ``obj.query``, compiled for the analytic
+    primitives (server.primitive_kernel: equal within 1e-12 m)."""
+    spec = primitive_spec(obj)
+    if spec is None:
+        q = obj.query(centres)
+        return q.distance, q.closest, q.normal
+    pts = np.ascontiguousarray(centres, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+        q = obj.query(centres)  # raises the object's own error
+        return q.distance, q.closest, q.normal
+    return primitive_query(*spec, pts)
+
+
 def sphere_query(obj, centres: np.ndarray, radii: np.ndarray, margin: float = 1e-3):
     """(distance, closest, normal) for sphere centres (n, 3) of radii (n,) broadcastable.
 
     Exact wherever ``distance - radius <= margin`` can hold; elsewhere the distance is a
     lower bound (still more than radius + margin away)."""
     if obj.shape != "mesh":
-        q = obj.query(centres)
-        return q.distance, q.closest, q.normal
-    bv = bounding_object(obj).query(centres)
-    distance, closest, normal = bv.distance.copy(), bv.closest.copy(), bv.normal.copy()
-    near = np.flatnonzero(bv.distance - np.broadcast_to(radii, bv.distance.shape) <= margin)
+        return _query(obj, centres)
+    distance, closest, normal = _query(bounding_object(obj), centres)
+    near = np.flatnonzero(distance - np.broadcast_to(radii, distance.shape) <= margin)
     if near.size:
         q = obj.query(centres[near])
         distance[near], closest[near], normal[near] = q.distance, q.closest, q.normal
