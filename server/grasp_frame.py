@@ -206,6 +206,7 @@ def candidate_rotations(shape: str, params: dict, strategy: str) -> list[np.ndar
 
 #: Bisection steps of the retreat done per object query (2**levels - 1 points each).
 _BISECTION_LEVELS = 3
+_MESH_BISECTION_LEVELS = 3
 
 
 @lru_cache(maxsize=64)
@@ -335,8 +336,7 @@ class FrameSearch:
             first_free = np.where(hits.all(axis=1), RETREAT_SAMPLES - 1, np.argmin(hits, axis=1))
             hi = ts[rows, first_free].copy()
             lo = np.zeros(k)
-            search = colliding(lo[:, None])[:, 0]
-            hi = np.where(search, hi, 0.0)
+            search = None  # is the hand in the mesh at no retreat: asked with the first midpoints
         else:
             ts = np.broadcast_to(np.linspace(0.0, reach, RETREAT_SAMPLES), (k, RETREAT_SAMPLES))
             hits = colliding(ts)
@@ -344,12 +344,14 @@ class FrameSearch:
             hi = ts[rows, first_free].copy()
             lo = np.where(first_free > 0, ts[rows, np.maximum(first_free - 1, 0)], 0.0)
             search = first_free > 0
-        steps = RETREAT_BISECTIONS + (3 if obj.shape == "mesh" else 0) if search.any() else 0
+        mesh = obj.shape == "mesh"
+        steps = RETREAT_BISECTIONS + 3 if mesh else (RETREAT_BISECTIONS if search.any() else 0)
         while steps > 0:
             # Several bisection steps per object query: every midpoint the next
             # `levels` steps could ask for (a tree, heap order), then the same walk as
-            # one step at a time, so the result is that of plain bisection.
-            levels = min(_BISECTION_LEVELS, steps)
+            # one step at a time, so the result is that of plain bisection. A mesh
+            # query's cost grows with its near points: 3 levels (7 points) measured best.
+            levels = min(_MESH_BISECTION_LEVELS if mesh else _BISECTION_LEVELS, steps)
             nodes = 2 ** levels - 1
             t_lo, t_hi, mids = np.empty((k, nodes)), np.empty((k, nodes)), np.empty((k, nodes))
             t_lo[:, 0], t_hi[:, 0] = lo, hi
@@ -358,7 +360,14 @@ class FrameSearch:
                 if 2 * n + 2 < nodes:  # children: free at the midpoint (hi = mid), hit (lo = mid)
                     t_lo[:, 2 * n + 1], t_hi[:, 2 * n + 1] = t_lo[:, n], mids[:, n]
                     t_lo[:, 2 * n + 2], t_hi[:, 2 * n + 2] = mids[:, n], t_hi[:, n]
-            hits = colliding(mids)
+            if search is None:
+                hits = colliding(np.concatenate([lo[:, None], mids], axis=1))
+                search, hits = hits[:, 0], hits[:, 1:]
+                hi = np.where(search, hi, 0.0)
+                if not search.any():
+                    break
+            else:
+                hits = colliding(mids)
             node = np.zeros(k, dtype=np.int64)
             for _ in range(levels):
                 mid, hit = mids[rows, node], hits[rows, node]
