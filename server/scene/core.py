@@ -13,6 +13,8 @@ import numpy as np
 import protocol
 from server import command_schema as cs
 from server.errors import ServerError
+from server.fk_kernel import forward_kinematics_one
+from server.kinematics import sensor_spheres
 from server.grasp_decision import HandMeasures, decide
 from server.grasp_frame import GraspFrame, hand_shape
 from server.grasp_quality import grasp_quality
@@ -228,8 +230,14 @@ class Scene:
         result = a.ik[side].solve(np.linalg.inv(a.base) @ target, a.q)
         arm = a.model.arm_dofs(side)
         a.q[arm] = result.posture[arm]
-        a.refresh()
-        if hand.phase != "holding":
+        if hand.phase == "holding":
+            a.refresh()
+        else:
+            # Placing the fingers needs only the moved arm's frames and sensors, and it
+            # refreshes the actor itself: one compiled FK here instead of a full refresh
+            # (docs/performance.md; equal to the numpy FK within 1e-12 m).
+            a.frames = forward_kinematics_one(a.model, a.q, a.base)
+            a.spheres = sensor_spheres(a.model, a.frames)
             q_goal = a.q.copy()
             q_goal[hand_dofs] = goal
             q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
@@ -931,7 +939,7 @@ class Scene:
         itself tests every sensor against what is kept)."""
         centres = np.array([a.hand_center(s)[:3, 3] for s in sides])
         # the hand's own extent now (open), plus a margin for the thumb swinging over
-        own = np.concatenate([a.spheres[a.model.side_sensors(s)] for s in sides])
+        own = np.concatenate([a.spheres[live.side_sensor_index(a.model, s)] for s in sides])
         extent = np.max(np.linalg.norm(own[:, None, :3] - centres[None], axis=-1).min(axis=1) + own[:, 3])
         reach = min(REACH_PER_L * a.model.hand_length, extent + REACH_MARGIN_PER_L * a.model.hand_length)
         keep = [i for i, o in enumerate(obstacles)

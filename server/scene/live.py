@@ -16,6 +16,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from server.primitive_kernel import primitive_spec
+from server.primitive_kernel import query as primitive_query
 from server.model import FINGER_NAMES, HAND_DOFS, PREFIX, ActorModel
 from server.scene.actors import Actor
 from server.sensors import TOUCH_DISTANCE, hand_kinematics, hand_sensor_centres
@@ -50,10 +52,20 @@ def finger_groups(model: ActorModel, side: str) -> tuple[tuple[np.ndarray, np.nd
 
 
 @lru_cache(maxsize=64)
-def _side_sensor_index(model: ActorModel, side: str) -> np.ndarray:
+def side_sensor_index(model: ActorModel, side: str) -> np.ndarray:
+    """Read-only ``model.side_sensors(side)`` (cached: it is asked for every frame)."""
     idx = model.side_sensors(side)
     idx.flags.writeable = False
     return idx
+
+
+def _distance(obj, points: np.ndarray) -> np.ndarray:
+    """(n,) signed distances of points (n, 3) world to obj (compiled for primitives,
+    equal to ``obj.query`` within 1e-12 m)."""
+    spec = primitive_spec(obj)
+    if spec is None:
+        return obj.query(points).distance
+    return primitive_query(*spec, np.ascontiguousarray(points, dtype=np.float64))[0]
 
 
 def _free(hk, q0, q_goal, wrist_R, wrist_p, moves, obstacles, spheres) -> list[np.ndarray]:
@@ -78,7 +90,7 @@ def _free(hk, q0, q_goal, wrist_R, wrist_p, moves, obstacles, spheres) -> list[n
     flat, r, owner = np.concatenate(pts), np.concatenate(rad), np.concatenate(rows)
     bad = np.zeros(len(flat), bool)
     for o in obstacles:
-        bad |= ~(o.query(flat).distance - r >= -BLOCK_TOLERANCE)
+        bad |= ~(_distance(o, flat) - r >= -BLOCK_TOLERANCE)
     if len(spheres):
         d = np.linalg.norm(flat[:, None, :] - spheres[None, :, :3], axis=-1) - r[:, None] - spheres[None, :, 3]
         bad |= ~np.all(d >= -BLOCK_TOLERANCE, axis=1)
@@ -127,12 +139,12 @@ def blocked_fingers(a: Actor, side: str, q_goal: np.ndarray, obstacles, spheres:
 
 def touching(a: Actor, side: str, obstacles, spheres: np.ndarray) -> np.ndarray:
     """Sensor indices of ``side`` (hand center excluded) within touch distance of anything."""
-    idx = _side_sensor_index(a.model, side)
+    idx = side_sensor_index(a.model, side)
     idx = idx[a.contact_mask[idx]]
     s = a.spheres[idx]
     gap = np.full(len(idx), np.inf)
     for o in obstacles:
-        gap = np.minimum(gap, o.query(s[:, :3]).distance - s[:, 3])
+        gap = np.minimum(gap, _distance(o, s[:, :3]) - s[:, 3])
     if len(spheres):
         d = np.linalg.norm(s[:, None, :3] - spheres[None, :, :3], axis=-1) - s[:, None, 3] - spheres[None, :, 3]
         gap = np.minimum(gap, d.min(axis=1))

@@ -1,0 +1,72 @@
+"""Compiled forward kinematics of one posture of a whole actor (live frames).
+
+``server.kinematics.forward_kinematics`` walks the tree level by level in numpy, which
+is right for batches but costs ~0.3 ms of dispatch for one posture; a glove frame needs
+the new arm's frames once before the fingers are placed. This kernel computes the same
+frames (same formulas: Rodrigues ``I + sin θ K + (1 − cos θ) K²``, parent ∘ joint
+rotation ∘ axis rotation) joint by joint; results equal numpy's within 1e-12 (numpy's
+3×3 products go through BLAS, whose rounding may differ in the last bit). Tested in
+tests/server/test_fk_kernel.py.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from numba import njit
+
+from server.kinematics import Frames
+from server.model import ActorModel, ModelError
+
+
+@lru_cache(maxsize=64)
+def _tables(model: ActorModel):
+    a = model.joint_axis
+    K = np.zeros((len(a), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
+    parent = np.asarray(model.joint_parent, dtype=np.int64)
+    if np.any(parent >= np.arange(len(parent))):
+        raise ModelError("joint parents must precede their children")
+    return (parent, np.ascontiguousarray(model.joint_rotation, dtype=np.float64), K, K @ K,
+            np.ascontiguousarray(model.joint_offset, dtype=np.float64), np.asarray(model.joint_dof, dtype=np.int64))
+
+
+@njit(cache=True)
+def _frames(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, base_p):
+    J = parent.shape[0]
+    rot = np.empty((J, 3, 3))
+    pos = np.empty((J, 3))
+    A = np.empty((3, 3))
+    L = np.empty((3, 3))
+    for j in range(J):
+        p = parent[j]
+        PR = base_R if p < 0 else rot[p]
+        PP = base_p if p < 0 else pos[p]
+        t = q_rad[dof[j]] if dof[j] >= 0 else 0.0
+        s, c1 = np.sin(t), 1.0 - np.cos(t)
+        for r in range(3):
+            for k in range(3):
+                A[r, k] = ((1.0 if r == k else 0.0) + s * skew[j, r, k]) + c1 * skew2[j, r, k]
+        for r in range(3):
+            for k in range(3):
+                L[r, k] = joint_rotation[j, r, 0] * A[0, k] + joint_rotation[j, r, 1] * A[1, k] \
+                    + joint_rotation[j, r, 2] * A[2, k]
+        for r in range(3):
+            for k in range(3):
+                rot[j, r, k] = PR[r, 0] * L[0, k] + PR[r, 1] * L[1, k] + PR[r, 2] * L[2, k]
+            pos[j, r] = PP[r] + (PR[r, 0] * offsets[j, 0] + PR[r, 1] * offsets[j, 1] + PR[r, 2] * offsets[j, 2])
+    return rot, pos
+
+
+def forward_kinematics_one(model: ActorModel, q_deg: np.ndarray, base: np.ndarray | None = None) -> Frames:
+    """World frames of every joint for one posture q_deg (n,) degrees, base (4, 4) world
+    pose of the body frame (identity by default). Raises ModelError on a wrong shape or
+    non-finite values (like :func:`server.kinematics.forward_kinematics`)."""
+    q = np.asarray(q_deg, dtype=np.float64)
+    if q.shape != (model.n_dofs,) or not np.all(np.isfinite(q)):
+        raise ModelError(f"posture must be {model.n_dofs} finite values, got shape {q.shape}")
+    B = np.eye(4) if base is None else np.asarray(base, dtype=np.float64)
+    rot, pos = _frames(*_tables(model), np.radians(q), np.ascontiguousarray(B[:3, :3]), np.ascontiguousarray(B[:3, 3]))
+    return Frames(rot, pos)

@@ -1,0 +1,34 @@
+"""The compiled one-posture FK equals the numpy forward kinematics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from server.fk_kernel import forward_kinematics_one
+from server.kinematics import forward_kinematics
+from server.model import ModelError, build_model
+from server.spatial import rpy_to_matrix
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_equals_numpy_fk(seed):
+    rng = np.random.default_rng(seed)
+    m = build_model()
+    lo, hi = m.dof_limits[:, 0], m.dof_limits[:, 1]
+    q = lo + rng.uniform(0, 1, m.n_dofs) * (hi - lo)
+    base = np.eye(4)
+    base[:3, :3] = rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3))
+    base[:3, 3] = rng.uniform(-2, 2, 3)
+    want = forward_kinematics(m, q, base)
+    got = forward_kinematics_one(m, q, base)
+    np.testing.assert_allclose(got.rotations, want.rotations, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.positions, want.positions, rtol=0, atol=1e-12)
+
+
+def test_bad_posture_is_a_model_error():
+    m = build_model()
+    with pytest.raises(ModelError):
+        forward_kinematics_one(m, np.zeros(3))
+    with pytest.raises(ModelError):
+        forward_kinematics_one(m, np.full(m.n_dofs, np.nan))
