@@ -26,7 +26,7 @@ import numpy as np
 
 from server.errors import ServerError
 from server import hand_kernel, primitive_kernel
-from server.kinematics import forward_kinematics
+from server.fk_kernel import forward_kinematics_one
 from server.model import FINGER_NAMES, PREFIX, ActorModel
 from server.proximity import sphere_query
 from server.strategies import Strategy, closing_rates
@@ -190,7 +190,7 @@ class _Hand:
         m = spec.model
         self.index, self.spec, self.model = index, spec, m
         self.hk = hand_kinematics(m, spec.side)
-        f = forward_kinematics(m, spec.posture, spec.base)
+        f = forward_kinematics_one(m, np.asarray(spec.posture, float), spec.base)  # compiled: one posture
         self.wrist_R = f.rotations[self.hk.wrist].copy()
         self.wrist_p = f.positions[self.hk.wrist].copy()
         self.q = np.array(spec.posture, float)
