@@ -27,6 +27,7 @@ import numpy as np
 from server.grasp_decision import GraspDecision, bounding_primitive
 from server.ik import ArmIK, IKResult
 from server.proximity import bounding_object, sphere_query
+from server.primitive_kernel import primitive_spec, spheres_collide
 from server.kinematics import forward_kinematics, sensor_spheres
 from server.model import PREFIX, ActorModel
 from server.strategies import get_strategy, preshape
@@ -220,6 +221,20 @@ def candidate_rotations(shape: str, params: dict, strategy: str) -> list[np.ndar
     return list(_AXIS_ALIGNED)
 
 
+#: Bisection steps of the retreat done per object query (2**levels - 1 points each).
+_BISECTION_LEVELS = 3
+_MESH_BISECTION_LEVELS = 3
+
+
+@lru_cache(maxsize=64)
+def _local_rotations(shape: str, strategy: str) -> np.ndarray:
+    """(r, 3, 3) read-only :func:`candidate_rotations` (they depend on the shape and the
+    strategy only; building them costs more than the rest of a primitive's plan)."""
+    out = np.array(candidate_rotations(shape, {}, strategy), dtype=np.float64).reshape(-1, 3, 3)
+    out.flags.writeable = False
+    return out
+
+
 def _part_centre(shape: str, params: dict, decision: GraspDecision) -> np.ndarray:
     if shape == "frustum":
         h = params["height"]
@@ -251,7 +266,7 @@ class FrameSearch:
         shape, params, vol_pose = _grasp_volume(obj, decision)
         world_vol = obj.pose @ vol_pose
         centre = world_vol[:3, :3] @ _part_centre(shape, params, decision) + world_vol[:3, 3]
-        rotations = np.array([world_vol[:3, :3] @ R for R in candidate_rotations(shape, params, decision.strategy)])
+        rotations = world_vol[:3, :3] @ _local_rotations(shape, decision.strategy)
         if shape == "sphere":  # also the orientation nearest the current hand, aimed at the centre
             rotations = np.concatenate([rotations, self._aimed(centre, frames_now, sides)])
         per_side = {side: self._ranked(obj, decision, side, centre, rotations, frames_now) for side in sides}
@@ -314,9 +329,14 @@ class FrameSearch:
         """Per candidate (k,): the smallest back-off along ``back`` (k, 3) at which
         none of the open hand's sensors touches the object. All candidates share each
         object query: a coarse scan, then bisection of the first free interval."""
-        local = np.einsum("kij,mj->kmi", R, shape.centres)  # (k, m, 3) sensor offsets, world axes
+        local = np.ascontiguousarray(np.einsum("kij,mj->kmi", R, shape.centres))  # (k, m, 3) offsets, world axes
+        origin, back = np.ascontiguousarray(origin, dtype=np.float64), np.ascontiguousarray(back, dtype=np.float64)
 
         def colliding(ts: np.ndarray, solid=obj) -> np.ndarray:  # ts (k, s) -> (k, s) bool
+            spec = primitive_spec(solid)
+            if spec is not None:  # compiled, stops at the first touching sensor
+                return spheres_collide(*spec, origin, local, back, np.ascontiguousarray(ts, dtype=np.float64),
+                                       shape.radii)
             pts = origin[:, None, None, :] + local[:, None, :, :] + ts[:, :, None, None] * back[:, None, None, :]
             radii = np.broadcast_to(shape.radii, pts.shape[:-1]).reshape(-1)
             d = sphere_query(solid, pts.reshape(-1, 3), radii)[0].reshape(ts.shape + (-1,))
@@ -333,8 +353,7 @@ class FrameSearch:
             first_free = np.where(hits.all(axis=1), RETREAT_SAMPLES - 1, np.argmin(hits, axis=1))
             hi = ts[rows, first_free].copy()
             lo = np.zeros(k)
-            search = colliding(lo[:, None])[:, 0]
-            hi = np.where(search, hi, 0.0)
+            search = None  # is the hand in the mesh at no retreat: asked with the first midpoints
         else:
             ts = np.broadcast_to(np.linspace(0.0, reach, RETREAT_SAMPLES), (k, RETREAT_SAMPLES))
             hits = colliding(ts)
@@ -342,11 +361,37 @@ class FrameSearch:
             hi = ts[rows, first_free].copy()
             lo = np.where(first_free > 0, ts[rows, np.maximum(first_free - 1, 0)], 0.0)
             search = first_free > 0
-        for _ in range(RETREAT_BISECTIONS + (3 if obj.shape == "mesh" else 0) if search.any() else 0):
-            mid = 0.5 * (lo + hi)
-            hit = colliding(mid[:, None])[:, 0]
-            lo = np.where(search & hit, mid, lo)
-            hi = np.where(search & ~hit, mid, hi)
+        mesh = obj.shape == "mesh"
+        steps = RETREAT_BISECTIONS + 3 if mesh else (RETREAT_BISECTIONS if search.any() else 0)
+        while steps > 0:
+            # Several bisection steps per object query: every midpoint the next
+            # `levels` steps could ask for (a tree, heap order), then the same walk as
+            # one step at a time, so the result is that of plain bisection. A mesh
+            # query's cost grows with its near points: 3 levels (7 points) measured best.
+            levels = min(_MESH_BISECTION_LEVELS if mesh else _BISECTION_LEVELS, steps)
+            nodes = 2 ** levels - 1
+            t_lo, t_hi, mids = np.empty((k, nodes)), np.empty((k, nodes)), np.empty((k, nodes))
+            t_lo[:, 0], t_hi[:, 0] = lo, hi
+            for n in range(nodes):
+                mids[:, n] = 0.5 * (t_lo[:, n] + t_hi[:, n])
+                if 2 * n + 2 < nodes:  # children: free at the midpoint (hi = mid), hit (lo = mid)
+                    t_lo[:, 2 * n + 1], t_hi[:, 2 * n + 1] = t_lo[:, n], mids[:, n]
+                    t_lo[:, 2 * n + 2], t_hi[:, 2 * n + 2] = mids[:, n], t_hi[:, n]
+            if search is None:
+                hits = colliding(np.concatenate([lo[:, None], mids], axis=1))
+                search, hits = hits[:, 0], hits[:, 1:]
+                hi = np.where(search, hi, 0.0)
+                if not search.any():
+                    break
+            else:
+                hits = colliding(mids)
+            node = np.zeros(k, dtype=np.int64)
+            for _ in range(levels):
+                mid, hit = mids[rows, node], hits[rows, node]
+                lo = np.where(search & hit, mid, lo)
+                hi = np.where(search & ~hit, mid, hi)
+                node = 2 * node + 1 + hit
+            steps -= levels
         return hi
 
     def _solve(self, frame: GraspFrame, q: np.ndarray) -> GraspFrame:
