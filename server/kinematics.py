@@ -80,6 +80,11 @@ def forward_kinematics(model: ActorModel, q_deg: np.ndarray, base: np.ndarray | 
         raise ModelError(f"posture must have {model.n_dofs} values in its last axis, got shape {q.shape}")
     if not np.all(np.isfinite(q)):
         raise ModelError("posture contains non-finite values")
+    if q.ndim == 1 and (base is None or np.ndim(base) == 2):
+        # one posture: the compiled walk (server/fk_kernel.py) is ~5x faster than numpy here
+        from server.fk_kernel import forward_kinematics_one
+
+        return forward_kinematics_one(model, q, base)
     plan = _plan(model)
     batch = q.shape[:-1]
     angles = np.concatenate([np.radians(q), np.zeros(batch + (1,))], axis=-1)[..., plan.dof_of_joint]

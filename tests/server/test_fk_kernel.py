@@ -20,10 +20,14 @@ def test_equals_numpy_fk(seed):
     base = np.eye(4)
     base[:3, :3] = rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3))
     base[:3, 3] = rng.uniform(-2, 2, 3)
-    want = forward_kinematics(m, q, base)
+    # the batched numpy walk (a batch of one) is the reference; a single posture goes
+    # through the compiled kernel
+    batch = forward_kinematics(m, q[None], base[None])
     got = forward_kinematics_one(m, q, base)
-    np.testing.assert_allclose(got.rotations, want.rotations, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got.positions, want.positions, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.rotations, batch.rotations[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.positions, batch.positions[0], rtol=0, atol=1e-12)
+    single = forward_kinematics(m, q, base)  # dispatches to the kernel
+    np.testing.assert_array_equal(single.positions, got.positions)
 
 
 def test_bad_posture_is_a_model_error():
