@@ -16,6 +16,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
+from clients.curve import ClientKeys, silence_hint
 from clients.errors import ClientError
 
 log = logging.getLogger(__name__)
@@ -79,11 +80,15 @@ def parse_value(raw: str) -> Any:
         return raw
 
 
-def send_request(endpoint: str, payload: bytes, request_id: Any, timeout: float):
+def send_request(endpoint: str, payload: bytes, request_id: Any, timeout: float,
+                 keys: ClientKeys | None = None):
     """Send one request payload over a REQ socket and return the decoded Reply.
 
-    Raises NoReply when nothing comes back within ``timeout`` seconds, or when the
-    answer is not a valid reply with our ``request_id``.
+    ``keys``: connect as a CURVE client (a refused key is never answered: the request
+    does not reach the server). Raises NoReply when nothing comes back within
+    ``timeout`` seconds (its message says what to check about keys), or when the answer
+    is not a valid reply with our ``request_id``; prehension.security.KeysError for
+    unreadable keys.
     """
     import zmq
 
@@ -94,13 +99,15 @@ def send_request(endpoint: str, payload: bytes, request_id: Any, timeout: float)
     sock.setsockopt(zmq.LINGER, 0)
     sock.setsockopt(zmq.MAXMSGSIZE, protocol.DEFAULT_MAX_SIZE + 1024)
     try:
+        if keys is not None:
+            keys.apply(sock)  # before connect: options apply to later connections
         try:
             sock.connect(endpoint)
         except zmq.ZMQError as exc:
             raise ControlError(f"cannot connect to {endpoint!r}: {exc.strerror}") from None
         sock.send(payload)
         if not sock.poll(int(timeout * 1000), zmq.POLLIN):
-            raise NoReply(f"no answer from {endpoint} within {timeout:g} s")
+            raise NoReply(f"no answer from {endpoint} within {timeout:g} s: {silence_hint(keys)}")
         frames = sock.recv_multipart()
     finally:
         sock.close(0)

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from clients.curve import ClientKeys, silence_hint
 from clients.errors import ClientError
 from clients.recording import RecordingWriter
 
@@ -42,10 +43,12 @@ class RecorderStats:
                 "seconds": round(self.seconds, 3), "bytes": self.bytes}
 
 
-def open_subscriber(endpoint: str, max_size: int | None = None):
+def open_subscriber(endpoint: str, max_size: int | None = None, keys: ClientKeys | None = None):
     """A zmq SUB socket connected to ``endpoint`` and subscribed to the server's topics
     (:data:`TOPICS`); frames over ``max_size`` (default the protocol's 1 MiB) plus the
-    topic are refused by ZeroMQ itself. Raises ClientError for a malformed endpoint."""
+    topic are refused by ZeroMQ itself. With ``keys`` the socket is a CURVE client of
+    the server (a refused key receives nothing, never an error). Raises ClientError for
+    a malformed endpoint, prehension.security.KeysError for unreadable keys."""
     import zmq
 
     import protocol
@@ -58,21 +61,30 @@ def open_subscriber(endpoint: str, max_size: int | None = None):
     for topic in TOPICS:
         sock.setsockopt(zmq.SUBSCRIBE, topic)
     try:
+        if keys is not None:
+            keys.apply(sock)  # CURVE options apply to connections made after them
         sock.connect(endpoint)
     except zmq.ZMQError as exc:
         sock.close(0)
         raise ClientError(f"cannot connect to {endpoint!r}: {exc.strerror}") from None
+    except BaseException:
+        sock.close(0)
+        raise
     return sock
 
 
 def record(endpoint: str, path: str, *, duration: float | None = None, overwrite: bool = False,
            should_stop: Callable[[], bool] = lambda: False, flush_interval: float = 0.05,
-           fsync_interval: float = 1.0, max_size: int | None = None) -> RecorderStats:
+           fsync_interval: float = 1.0, max_size: int | None = None, keys: ClientKeys | None = None,
+           silence_after: float = 5.0) -> RecorderStats:
     """Record ``endpoint`` (``tcp://HOST:PORT``) into a new file ``path``.
 
     Stops after ``duration`` seconds (None: never) or when ``should_stop()`` is true
     (checked at least every 200 ms). The file is flushed and fsynced on return, even on
-    KeyboardInterrupt. Raises RecordingError if the file cannot be created or written.
+    KeyboardInterrupt. ``keys``: connect as a CURVE client. If nothing at all arrives
+    within ``silence_after`` seconds, one warning is logged with what to check (a
+    refused key sees only silence). Raises RecordingError if the file cannot be
+    created or written.
     """
     import zmq
 
@@ -80,7 +92,7 @@ def record(endpoint: str, path: str, *, duration: float | None = None, overwrite
 
     limit = protocol.DEFAULT_MAX_SIZE if max_size is None else max_size
     stats = RecorderStats()
-    sock = open_subscriber(endpoint, limit)
+    sock = open_subscriber(endpoint, limit, keys)
     try:
         writer = RecordingWriter(path, meta={"source": endpoint, "tool": "prehension record"},
                                  flush_interval=flush_interval, fsync_interval=fsync_interval,
@@ -93,11 +105,15 @@ def record(endpoint: str, path: str, *, duration: float | None = None, overwrite
     end = None if duration is None else start + duration
     poller = zmq.Poller()
     poller.register(sock, zmq.POLLIN)
+    warned = False
     try:
         while not should_stop():
             now = time.monotonic()
             if end is not None and now >= end:
                 break
+            if not warned and now - start >= silence_after and stats.total == 0 and stats.invalid == 0:
+                warned = True
+                log.warning("nothing received from %s in %g s: %s", endpoint, silence_after, silence_hint(keys))
             waits = [0.2]
             deadline = writer.next_deadline()
             if deadline is not None:

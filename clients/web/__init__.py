@@ -4,11 +4,16 @@ Entry points for ``prehension/commands/view.py`` (this module imports nothing he
 so it can be imported while the CLI builds its parser):
 
 - :func:`add_arguments` adds ``--server``, ``--http``, ``--insecure``,
-  ``--allow-any-origin``, ``--max-size`` and ``--log-level`` to a parser;
+  ``--allow-any-origin``, ``--max-size``, ``--log-level``, ``--keys`` and
+  ``--key-name`` to a parser;
 - :func:`run` (also exported as :func:`main`) serves until SIGINT or SIGTERM and
   returns the exit status (0 after a clean stop). Problems a user can fix (a bad or
-  non-loopback ``--http`` without ``--insecure``, a port in use, a bad endpoint)
-  raise ``prehension.cli.CliError``.
+  non-loopback ``--http`` without ``--insecure``, a port in use, a bad endpoint,
+  unusable ``--keys``) raise ``prehension.cli.CliError``.
+
+``--keys DIR`` makes the gateway's SUB socket a CURVE client of the server; it does
+not secure the HTTP side (plain HTTP, so a non-loopback ``--http`` still needs
+``--insecure``).
 
 The gateway is in :mod:`clients.web.gateway`, its pure core in
 :mod:`clients.web.state`, the page in ``index.html``, ``viewer.js``, ``viewer.css``.
@@ -36,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-size", type=int, default=None, metavar="BYTES",
                         help="largest server message accepted (default: the protocol's 1 MiB)")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    from clients.curve import add_arguments as add_key_arguments
+
+    add_key_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,17 +65,28 @@ def run(args: argparse.Namespace) -> int:
     except WebError as exc:
         raise CliError(str(exc)) from None
     if not is_loopback(host) and not args.insecure:
+        # --keys does not change this: CURVE protects the ZeroMQ hop, the page and its
+        # WebSocket are still plain HTTP without authentication.
         raise CliError(f"--http {args.http} is reachable from other hosts and the viewer has no "
-                       "authentication; bind a loopback address (127.0.0.1) or add --insecure")
+                       "authentication (--keys secures only the ZeroMQ side); bind a loopback address "
+                       "(127.0.0.1) or add --insecure")
     max_size = args.max_size if args.max_size is not None else protocol.DEFAULT_MAX_SIZE
     if max_size <= 0:
         raise CliError("--max-size must be > 0")
+    from clients.curve import load_client_keys
+    from prehension.security import KeysError
+
+    try:
+        keys = load_client_keys(args.keys, args.key_name)
+    except KeysError as exc:
+        raise CliError(str(exc)) from None
     gateway = Gateway(args.server, host, port, max_size=max_size,
-                      allow_remote_origins=args.allow_any_origin)
+                      allow_remote_origins=args.allow_any_origin, keys=keys)
 
     def ready(bound: int) -> None:
         shown = f"[{host}]" if ":" in host else host
-        print(f"web viewer: http://{shown}:{bound}/ (server {args.server})", flush=True)
+        curve = f", CURVE key {args.key_name}" if keys is not None else ""
+        print(f"web viewer: http://{shown}:{bound}/ (server {args.server}{curve})", flush=True)
 
     async def serve() -> None:
         stop = asyncio.Event()

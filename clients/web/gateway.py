@@ -13,6 +13,11 @@ WebSocket server (websockets' asyncio server) on one port.
 - A browser that connects is first given the cached models, scene, postures and
   recent events, then live updates; once a second it also gets a ``gateway`` text
   with the gateway's counters.
+- With ``keys`` (``--keys DIR``) the SUB socket is a CURVE client of the server: the
+  ZeroMQ hop is encrypted and authenticated, the HTTP/WebSocket side stays plain
+  HTTP on its own address (docs/security.md). A refused key receives nothing, so
+  after :data:`SILENCE_WARNING` seconds without a message the gateway logs once what
+  to check.
 """
 
 from __future__ import annotations
@@ -36,7 +41,9 @@ from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Response
 
 import protocol
+from clients.curve import ClientKeys, silence_hint
 from clients.web.state import ClientSlots, LatestState, WebError, browser_json
+from prehension.security import KeysError
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +61,8 @@ WS_PATH = "/ws"
 #: postures: enough to keep a fast link busy, small enough that a stalled browser
 #: resumes on fresh state rather than on seconds-old frames held by the kernel.
 SEND_BUFFER = 16 * 1024
+#: Seconds without any server message before the gateway warns (once) about keys.
+SILENCE_WARNING = 5.0
 
 
 @dataclass
@@ -110,11 +119,13 @@ class Gateway:
 
     ``run(stop)`` returns when ``stop`` is set, having closed every socket.
     ``bound_port`` is the HTTP port actually bound (useful with port 0).
+    ``keys``: subscribe as a CURVE client (None: plain ZeroMQ).
     """
 
     def __init__(self, server: str, host: str, port: int, max_size: int = protocol.DEFAULT_MAX_SIZE,
-                 allow_remote_origins: bool = False) -> None:
+                 allow_remote_origins: bool = False, keys: ClientKeys | None = None) -> None:
         self.server = server
+        self.keys = keys
         self.host = host
         self.port = port
         self.max_size = max_size
@@ -167,8 +178,14 @@ class Gateway:
             self.handle_frames(frames)
 
     async def _report(self) -> None:
+        started = time.monotonic()
+        warned = False
         while True:
             await asyncio.sleep(1.0)
+            if not warned and self.stats.received == 0 and time.monotonic() - started >= SILENCE_WARNING:
+                warned = True
+                log.warning("nothing received from %s in %g s: %s", self.server, SILENCE_WARNING,
+                            silence_hint(self.keys))
             self.stats.skipped = self._skipped_gone + sum(s.replaced for s in self._clients)
             text = json.dumps({"type": "gateway", "t_gw_ns": time.time_ns(), **self.stats.as_json()})
             self.publish("gateway", text)
@@ -262,11 +279,17 @@ class Gateway:
         for topic in TOPICS:
             sub.setsockopt(zmq.SUBSCRIBE, topic)
         try:
+            if self.keys is not None:
+                self.keys.apply(sub)  # before connect: CURVE options apply to later connections
             sub.connect(self.server)
         except zmq.ZMQError as exc:
             sub.close()
             ctx.term()
             raise WebError(f"cannot connect to {self.server!r}: {exc}") from None
+        except KeysError as exc:  # a key file went away since it was loaded
+            sub.close()
+            ctx.term()
+            raise WebError(str(exc)) from None
         tasks: list[asyncio.Task] = []
         try:
             try:

@@ -10,6 +10,7 @@ import argparse
 import os
 import sys
 
+from clients.curve import add_arguments as add_key_arguments
 from prehension.cli import CliError, positive_float, print_json
 
 DEFAULT_SERVER = "tcp://127.0.0.1:7303"
@@ -21,8 +22,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "Send one command to the motion server (docs/commands.md) and print the reply as JSON. "
         "Fields are --FIELD VALUE pairs: JSON values are parsed (--position '[1, 0, 0]', "
         "--height 1.8, --wait true), other values are strings (--name ann), a bare flag is "
-        "true (--wait), @PATH reads a file (--scenario @demo.toml). Exit 0 ok, 1 error reply, "
-        "2 bad input or no answer.")
+        "true (--wait), @PATH reads a file (--scenario @demo.toml). With --keys DIR it connects as a "
+        "CURVE client (docs/security.md). Exit 0 ok, 1 error reply, 2 bad input or no answer.")
     parser.epilog = ("examples: prehension ctl ping; prehension ctl add_actor --name ann --position "
                      "'[0, 0, 0]'; prehension ctl grasp --actor ann --object cup --wait")
     parser.add_argument("--server", default=DEFAULT_SERVER, metavar="ENDPOINT",
@@ -30,18 +31,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=positive_float, default=DEFAULT_TIMEOUT, metavar="S",
                         help=f"seconds to wait for the reply (default {DEFAULT_TIMEOUT:g}; "
                              "grasp --wait can take longer)")
+    add_key_arguments(parser)
     parser.add_argument("cmd", metavar="CMD", help="command name: ping, describe, add_actor, grasp, ...")
     parser.add_argument("fields", nargs=argparse.REMAINDER, metavar="--FIELD VALUE",
                         help="the command's fields")
 
 
+OWN_OPTIONS = ("--server", "--timeout", "--keys", "--key-name")
+
+
 def _own_options(args: argparse.Namespace) -> list[str]:
-    """--server/--timeout may also come after CMD: take them out of the fields."""
+    """--server/--timeout/--keys/--key-name may also come after CMD: take them out of the fields."""
     rest, out, i = args.fields, [], 0
     while i < len(rest):
         tok = rest[i]
         name, eq, inline = tok.partition("=")
-        if name in ("--server", "--timeout"):
+        if name in OWN_OPTIONS:
             if eq:
                 value = inline
                 i += 1
@@ -52,6 +57,10 @@ def _own_options(args: argparse.Namespace) -> list[str]:
                 raise CliError(f"{name} needs a value")
             if name == "--server":
                 args.server = value
+            elif name == "--keys":
+                args.keys = value
+            elif name == "--key-name":
+                args.key_name = value
             else:
                 try:
                     args.timeout = positive_float(value)
@@ -66,9 +75,15 @@ def _own_options(args: argparse.Namespace) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     import protocol
     from clients.control import ControlError, NoReply, jsonable, parse_field_args, send_request
+    from clients.curve import load_client_keys
+    from prehension.security import KeysError
     from server.command_schema import CommandError, parse_command
 
     tokens = _own_options(args)
+    try:
+        keys = load_client_keys(args.keys, args.key_name)
+    except KeysError as exc:
+        raise CliError(str(exc)) from None
     try:
         fields = parse_field_args(tokens)
     except ControlError as exc:
@@ -89,8 +104,8 @@ def run(args: argparse.Namespace) -> int:
     except protocol.ProtocolError as exc:
         raise CliError(f"cannot encode the request: {exc}") from None
     try:
-        reply = send_request(args.server, payload, request_id, args.timeout)
-    except (NoReply, ControlError) as exc:
+        reply = send_request(args.server, payload, request_id, args.timeout, keys=keys)
+    except (NoReply, ControlError, KeysError) as exc:
         raise CliError(str(exc)) from None
     print_json(jsonable(reply.to_wire()))
     if not reply.ok:

@@ -6,6 +6,7 @@ import argparse
 import signal
 import sys
 
+from clients.curve import add_arguments as add_key_arguments
 from prehension.cli import CliError, positive_float, print_json
 
 DEFAULT_SERVER = "tcp://127.0.0.1:7302"
@@ -22,11 +23,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="stop after S seconds (default: until interrupted)")
     parser.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     parser.add_argument("--json", action="store_true", help="print a JSON summary on exit")
+    add_key_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    from clients.curve import load_client_keys, silence_hint
     from clients.errors import RecordingError
     from clients.recorder import record
+    from prehension.security import KeysError
 
     stop = {"flag": False}
 
@@ -37,9 +41,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.server.startswith(("tcp://", "ipc://", "inproc://")):
         raise CliError(f"--server must be an endpoint like tcp://HOST:PORT, got {args.server!r}")
     try:
+        keys = load_client_keys(args.keys, args.key_name)
         stats = record(args.server, args.out, duration=args.duration, overwrite=args.force,
-                       should_stop=lambda: stop["flag"])
-    except RecordingError as exc:
+                       should_stop=lambda: stop["flag"], keys=keys)
+    except (RecordingError, KeysError) as exc:
         raise CliError(str(exc)) from None
     except KeyboardInterrupt:
         return 130
@@ -48,5 +53,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         by_type = ", ".join(f"{n} {t}" for t, n in sorted(stats.written.items())) or "nothing"
         print(f"recorded {stats.total} messages ({by_type}) in {stats.seconds:.1f} s to {args.out}"
-              + (f"; {stats.invalid} invalid dropped" if stats.invalid else ""), file=sys.stderr)
+              + (f"; {stats.invalid} invalid dropped" if stats.invalid else "")
+              + ("" if stats.total or stats.invalid else f"; no answer: {silence_hint(keys)}"), file=sys.stderr)
     return 0

@@ -6,6 +6,7 @@ import argparse
 import re
 import sys
 
+from clients.curve import add_arguments as add_key_arguments
 from prehension.cli import CliError, positive_float, print_json
 
 
@@ -57,9 +58,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="view a cube of half-size HALF metres around X,Y,Z (a close-up) instead of "
                              "fitting everything")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
+    add_key_arguments(parser)  # --server only: connect as a CURVE client
 
 
-def _live_timeline(endpoint: str, duration: float):
+def _live_timeline(endpoint: str, duration: float, keys=None):
+    """(timeline, messages received) of ``duration`` seconds of a live PUB stream."""
     import time
 
     import zmq
@@ -69,8 +72,9 @@ def _live_timeline(endpoint: str, duration: float):
     from clients.timeline import Timeline
 
     tl = Timeline()
-    sock = open_subscriber(endpoint)
+    sock = open_subscriber(endpoint, keys=keys)
     end = time.monotonic() + duration
+    received = 0
     try:
         while (left := end - time.monotonic()) > 0:
             if not sock.poll(int(min(left, 0.2) * 1000) + 1):
@@ -80,6 +84,7 @@ def _live_timeline(endpoint: str, duration: float):
                     frames = sock.recv_multipart(zmq.NOBLOCK)
                 except zmq.Again:
                     break
+                received += 1
                 try:
                     tl.feed(time.time_ns(), protocol.decode(frames))
                 except protocol.ProtocolError:
@@ -87,22 +92,35 @@ def _live_timeline(endpoint: str, duration: float):
     finally:
         sock.close(0)
     tl.finish()
-    return tl
+    return tl, received
 
 
 def run(args: argparse.Namespace) -> int:
+    from clients.curve import load_client_keys, silence_hint
     from clients.errors import ClientError
     from clients.renderer import RenderOptions, render
     from clients.timeline import frame_times, load_timeline, parse_frames
+    from prehension.security import KeysError
 
     if (args.recording is None) == (args.server is None):
         raise CliError("give a recording FILE or --server ENDPOINT (one of them)")
+    if args.keys is not None and args.server is None:
+        raise CliError("--keys applies to --server (a recording file needs no keys)")
+    try:
+        keys = load_client_keys(args.keys, args.key_name)
+    except KeysError as exc:
+        raise CliError(str(exc)) from None
     if not args.out.lower().endswith((".png", ".gif")):
         raise CliError(f"--out must end in .png or .gif, got {args.out!r}")
     try:
-        timeline = load_timeline(args.recording) if args.recording else _live_timeline(args.server, args.duration)
+        if args.recording:
+            timeline, received = load_timeline(args.recording), None
+        else:
+            timeline, received = _live_timeline(args.server, args.duration, keys)
         if args.server and not timeline.actors:
-            raise CliError(f"no actor (model and postures) seen on {args.server} in {args.duration:g} s")
+            silent = received == 0
+            raise CliError(f"no actor (model and postures) seen on {args.server} in {args.duration:g} s"
+                           + (f"; no answer: {silence_hint(keys)}" if silent else ""))
         actors = timeline.check_actors(args.actor)
         times = frame_times(timeline, args.fps)
         spec = args.frames if args.frames is not None or args.out.lower().endswith(".gif") else "-1"

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from clients.curve import add_arguments as add_key_arguments
 from prehension.cli import CliError, positive_float
 
 DEFAULT_SERVER = "tcp://127.0.0.1:7302"
@@ -32,9 +33,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     text.add_argument("--once", action="store_true",
                       help="print one snapshot after --window seconds of messages and exit")
     text.add_argument("--timeout", type=positive_float, default=10.0, metavar="S",
-                      help="with --once: give up (exit 2) if nothing arrives within S seconds (default 10)")
+                      help="with --once: give up (exit 2) if nothing arrives within S seconds; else show "
+                           "what to check after S seconds of silence (default 10)")
     text.add_argument("--duration", type=positive_float, default=None, metavar="S",
                       help="stop after S seconds (default: until Ctrl-C)")
+    add_key_arguments(text)
     text.set_defaults(run=run_text)
 
     web = sub.add_parser("web", help="serve a page that draws the actors in 3-D",
@@ -72,11 +75,17 @@ def run_text(args: argparse.Namespace) -> int:
     import zmq
 
     import protocol
+    from clients.curve import load_client_keys, silence_hint
     from clients.monitor import MonitorState
     from clients.recorder import open_subscriber
+    from prehension.security import KeysError
 
     state = MonitorState(window=args.window)
-    sock = open_subscriber(args.server)
+    try:
+        keys = load_client_keys(args.keys, args.key_name)
+        sock = open_subscriber(args.server, keys=keys)
+    except KeysError as exc:
+        raise CliError(str(exc)) from None
     tty = sys.stdout.isatty() and not args.once
     start = time.monotonic()
     next_draw = start + args.interval
@@ -88,7 +97,8 @@ def run_text(args: argparse.Namespace) -> int:
                 break
             if args.once:
                 if state.first_ns is None and now - start >= args.timeout:
-                    raise CliError(f"no message from {args.server} within {args.timeout:g} s")
+                    raise CliError(f"no message from {args.server} within {args.timeout:g} s: no answer: "
+                                   f"{silence_hint(keys)}")
                 if state.first_ns is not None and time.time_ns() - state.first_ns >= state.window_ns:
                     break
             if sock.poll(50):
@@ -106,6 +116,8 @@ def run_text(args: argparse.Namespace) -> int:
                 text = state.table(time.time_ns(), args.server)
                 if invalid:
                     text += f"\n{invalid} invalid messages dropped"
+                if state.messages == 0 and invalid == 0 and time.monotonic() - start >= args.timeout:
+                    text += f"\nno answer from {args.server} in {time.monotonic() - start:.0f} s: {silence_hint(keys)}"
                 sys.stdout.write(("\x1b[H\x1b[2J" if tty else "") + text + "\n" + ("" if tty else "\n"))
                 sys.stdout.flush()
     except KeyboardInterrupt:
