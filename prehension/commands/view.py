@@ -117,7 +117,7 @@ def run_text(args: argparse.Namespace) -> int:
                 if invalid:
                     text += f"\n{invalid} invalid messages dropped"
                 if state.messages == 0 and invalid == 0 and time.monotonic() - start >= args.timeout:
-                    text += f"\nno answer from {args.server} in {time.monotonic() - start:.0f} s: {silence_hint(keys)}"
+                    text += f"\nno answer from {args.server} in {time.monotonic() - start:.1f} s: {silence_hint(keys)}"
                 sys.stdout.write(("\x1b[H\x1b[2J" if tty else "") + text + "\n" + ("" if tty else "\n"))
                 sys.stdout.flush()
     except KeyboardInterrupt:
