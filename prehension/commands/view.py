@@ -3,8 +3,7 @@
 ``text`` is the terminal monitor (clients/monitor.py). ``web`` is the browser viewer in
 ``clients.web``: its options come from ``clients.web.add_arguments(parser)`` and it runs
 ``clients.web.run(args)`` (that package imports nothing heavy, so asking it for its
-options costs nothing). When the package is not installed, ``view web`` says so and
-exits 2.
+options costs nothing).
 """
 
 from __future__ import annotations
@@ -43,30 +42,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     web = sub.add_parser("web", help="serve a page that draws the actors in 3-D",
                          description="Subscribe to the server and serve a web page drawing every actor "
                                      "in 3-D (offline, no CDN).")
-    web_module = _web_module()
-    if web_module is not None:
-        web_module.add_arguments(web)
+    import clients.web  # light: argparse only until run
+
+    clients.web.add_arguments(web)
     web.set_defaults(run=run_web)
 
 
-def _web_module():
-    """``clients.web``, or None when this installation has no web viewer."""
-    try:
-        import clients.web as web
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("clients.web", "clients"):
-            raise
-        return None
-    return web
-
-
 def run_web(args: argparse.Namespace) -> int:
-    web = _web_module()
-    if web is None:
-        print("prehension view: error: the web viewer (clients.web) is not available in this version",
-              file=sys.stderr)
-        return 2
-    return int(web.run(args) or 0)
+    import clients.web
+
+    return int(clients.web.run(args) or 0)
 
 
 def run_text(args: argparse.Namespace) -> int:

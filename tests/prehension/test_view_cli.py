@@ -1,14 +1,12 @@
-"""`prehension view text --once` against a real PUB socket; `view web` when absent."""
+"""`prehension view text --once` against a real PUB socket."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 import time
 
 import numpy as np
-import pytest
 import zmq
 
 import protocol
@@ -51,9 +49,3 @@ def test_text_once_shows_actor_phase_and_holds(free_tcp_port):
 def test_text_once_without_server_exits_2(run_cli, free_tcp_port):
     res = run_cli("view", "text", "--server", f"tcp://127.0.0.1:{free_tcp_port}", "--once", "--timeout", "0.5")
     assert res.returncode == 2 and "no message" in res.stderr
-
-
-@pytest.mark.skipif(importlib.util.find_spec("clients.web") is not None, reason="the web viewer is present")
-def test_web_reports_not_available(run_cli):
-    res = run_cli("view", "web")
-    assert res.returncode == 2 and "not available" in res.stderr and "Traceback" not in res.stderr
