@@ -10,7 +10,7 @@ first: numba kernels load from their disk cache on first use), three ways:
   what the server's tick loop costs;
 * ``runner``: ``run_scenario`` without writing: snapshots and protocol messages built,
   per-frame penetration check on (what ``prehension scenario run`` does, minus disk);
-* ``runner+disk``: the same, writing recording.prec and summary.json to a temp dir;
+* ``runner+disk``: the same, writing recording.rec and summary.json to a temp dir;
 * ``runner+disk, no check``: as ``prehension scenario run --no-check``.
 
 Prints the median real-time factor (simulated seconds per wall second) of each, on

@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-__all__ = ["ClientError", "RecordingError", "ExportError"]
+__all__ = ["ClientError", "ExportError"]
 
 
 class ClientError(Exception):
     """Root of every error raised by the clients package (recorder, exporters, renderer,
     monitor, control, web viewer)."""
-
-
-class RecordingError(ClientError):
-    """A recording file cannot be opened, is not a recording, or cannot be written."""
 
 
 class ExportError(ClientError):

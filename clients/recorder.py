@@ -1,5 +1,5 @@
 """The recorder: subscribe to the server's PUB socket and append every message to a
-recording file (clients/recording.py) until a duration passes or it is told to stop.
+recording file (protocol/recording.py) until a duration passes or it is told to stop.
 
 The loop waits on the socket with a timeout no longer than the writer's next flush or
 fsync deadline, so buffered records reach the kernel within ``flush_interval`` (50 ms)
@@ -17,7 +17,7 @@ from typing import Callable
 
 from clients.curve import ClientKeys, silence_hint
 from clients.errors import ClientError
-from clients.recording import RecordingWriter
+from protocol.recording import RecordingWriter
 
 log = logging.getLogger(__name__)
 

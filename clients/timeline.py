@@ -21,7 +21,7 @@ import numpy as np
 
 import protocol
 from clients.errors import ExportError
-from clients.recording import read_recording
+from protocol.recording import read_recording
 
 log = logging.getLogger(__name__)
 

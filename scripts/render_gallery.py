@@ -7,8 +7,8 @@ Every picture comes from the ``prehension`` command itself, run as a subprocess 
 the checkout, exactly as a user would run it:
 
 1. ``prehension scenario run FILE --out WORK/NAME --rate 30 --quiet`` runs each example
-   headless and writes ``WORK/NAME/recording.prec``;
-2. ``prehension render WORK/NAME/recording.prec --out PNG|GIF --frames ... --fps 10``
+   headless and writes ``WORK/NAME/recording.rec``;
+2. ``prehension render WORK/NAME/recording.rec --out PNG|GIF --frames ... --fps 10``
    draws the key moments; a sequence of moments is pasted side by side into one strip
    (Pillow, which matplotlib brings);
 3. the grasp types of the paper's Figure 6 are tiny one-object scenarios written into
@@ -150,7 +150,7 @@ def run_scenario(file: Path, out: Path) -> Path:
     """Run one scenario headless; returns its recording. A scenario whose commands the
     scene refused exits 1: that is a broken example, so it stops the gallery too."""
     prehension("scenario", "run", str(file), "--out", str(out), "--rate", f"{RATE:g}", "--quiet")
-    return out / "recording.prec"
+    return out / "recording.rec"
 
 
 def _frame(seconds: float) -> str:

@@ -1,19 +1,15 @@
-"""Headless scenario runs and the recording file format (docs/scenes.md).
+"""Headless scenario runs (docs/scenes.md).
 
 ``run_scenario(scenario, out_dir, rate)`` plays a :class:`~server.scenario_file.Scenario`
 at a fixed simulated rate as fast as the machine goes, and writes
 
-* ``recording.prec``: the protocol messages (``model``, ``posture``, ``scene``,
-  ``event``) in the order they would have been published;
+* ``recording.rec``: the protocol messages (``model``, ``posture``, ``scene``,
+  ``event``) in the order they would have been published, in the one recording format
+  of the project (:mod:`protocol.recording`, the same files ``prehension record``
+  writes); each record's time is the simulated ``t_ns`` since the start of the run, and
+  the header's ``created_ns`` is 0, so the same scenario gives the same bytes;
 * ``summary.json``: events, one record per grasp (contacts, quality), the deepest
   sensor penetration of every frame.
-
-Recording format, version 1 (append-only, crash-safe: a cut file loses at most its
-last frame): one header line of UTF-8 JSON ending in ``\\n``
-(``{"format": "prehension-recording", "version": 1, ...}``), then a msgpack stream of
-2-element arrays ``[topic (str), payload (bin)]`` where ``payload`` is exactly the
-frame-1 bytes of the ZeroMQ message, so ``protocol.decode([topic.encode(), payload])``
-reads it. Times (``t_ns``) are simulated nanoseconds since the start of the run.
 """
 
 from __future__ import annotations
@@ -24,89 +20,20 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable
 
-import msgpack
 
 import protocol
+from protocol.recording import RecordingWriter
 from server.errors import ServerError
 from server.scenario_file import Scenario
 from server.scene import Scene, SceneError
 
 log = logging.getLogger(__name__)
 
-FORMAT = "prehension-recording"
-VERSION = 1
 DEFAULT_RATE = 60.0
 #: A scene message at least this often (simulated seconds), as the server does.
 SCENE_PERIOD = 1.0
-
-
-class RecordingError(ServerError):
-    """A recording file that cannot be read (bad header, corrupt frames)."""
-
-
-class RecordingWriter:
-    """Appends protocol messages to a recording file (see the module docstring)."""
-
-    def __init__(self, path: str | Path, header: dict | None = None):
-        self.path = Path(path)
-        self._file = open(self.path, "wb")
-        head = {"format": FORMAT, "version": VERSION, **(header or {})}
-        self._file.write(json.dumps(head, sort_keys=True).encode() + b"\n")
-        self.count = 0
-
-    def write(self, message: protocol.Message) -> None:
-        topic, payload = protocol.encode(message)
-        self._file.write(msgpack.packb([topic.decode("ascii"), payload], use_bin_type=True))
-        self.count += 1
-
-    def close(self) -> None:
-        self._file.close()
-
-    def __enter__(self) -> "RecordingWriter":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def read_header(path: str | Path) -> dict:
-    with open(path, "rb") as f:
-        return _header(f.readline(), path)
-
-
-def _header(line: bytes, path) -> dict:
-    try:
-        head = json.loads(line)
-    except ValueError:
-        raise RecordingError(f"{path}: not a recording (bad header line)") from None
-    if not isinstance(head, dict) or head.get("format") != FORMAT:
-        raise RecordingError(f"{path}: not a recording (format is not {FORMAT!r})")
-    if head.get("version") != VERSION:
-        raise RecordingError(f"{path}: recording version {head.get('version')!r} is not supported")
-    return head
-
-
-def read_recording(path: str | Path, max_size: int = 16 << 20) -> Iterator[protocol.Message]:
-    """Yield the messages of a recording in order. A truncated last frame is dropped (the
-    file of a crashed run); anything else malformed raises :class:`RecordingError`."""
-    with open(path, "rb") as f:
-        _header(f.readline(), path)
-        unpacker = protocol.stream_unpacker(max_size)
-        while True:
-            chunk = f.read(1 << 16)
-            if not chunk:
-                break
-            unpacker.feed(chunk)
-            for item in unpacker:
-                if not (isinstance(item, list) and len(item) == 2 and isinstance(item[0], str)
-                        and isinstance(item[1], bytes)):
-                    raise RecordingError(f"{path}: frame {item!r:.60} is not [topic, payload]")
-                try:
-                    yield protocol.decode([item[0].encode("ascii"), item[1]], max_size=max_size)
-                except protocol.ProtocolError as exc:
-                    raise RecordingError(f"{path}: bad message: {exc}") from None
 
 
 class TimelinePlayer:
@@ -144,7 +71,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None, rate: float | N
                  progress: Callable[[int, float, float], None] | None = None, quality: bool = True,
                  check_penetration: bool = True) -> RunResult:
     """Run ``scenario`` at ``rate`` Hz (default: the file's ``rate``, else 60) for its
-    ``duration``; write ``recording.prec`` and ``summary.json`` into ``out_dir`` (None: write
+    ``duration``; write ``recording.rec`` and ``summary.json`` into ``out_dir`` (None: write
     nothing). A timeline command the scene refuses becomes an ``error`` event (with the
     file line) and the run goes on. ``progress(frame, sim_time, wall_time)`` is called
     about once per simulated second.
@@ -159,8 +86,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None, rate: float | N
     writer = None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        writer = RecordingWriter(out / "recording.prec", {"scenario": scenario.name or Path(scenario.filename).name,
-                                                          "rate": rate, "frames": frames + 1})
+        writer = RecordingWriter(out / "recording.rec", overwrite=True,
+                                 meta={"scenario": scenario.name or Path(scenario.filename).name, "rate": rate,
+                                       "frames": frames + 1, "tool": "prehension scenario run", "created_ns": 0})
     errors: list[dict] = []
     penetration: list[float] = []
     deepest = (0.0, None, 0.0)
@@ -176,7 +104,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None, rate: float | N
         nonlocal messages
         messages += 1
         if writer is not None:
-            writer.write(msg)
+            writer.write_message(msg, getattr(msg, "t_ns", None) or scene.t_ns())
 
     def run_command(command, line: int | None) -> None:
         try:

@@ -28,7 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from clients.curve import load_client_keys, silence_hint
-    from clients.errors import RecordingError
+    from protocol.recording import RecordingError
     from clients.recorder import record
     from prehension.security import KeysError
 

@@ -1,7 +1,7 @@
 """`prehension scenario run FILE --out DIR [--rate HZ]`: a scenario, headless.
 
 Runs the file's timeline at a fixed simulated rate as fast as the machine goes, writes
-``DIR/recording.prec`` (protocol messages, docs/scenes.md) and ``DIR/summary.json``,
+``DIR/recording.rec`` (protocol messages, docs/scenes.md) and ``DIR/summary.json``,
 and prints progress (frames/s, simulated time) on stderr. A bad file is one line
 ``FILE:LINE: reason`` and exit 2; a command the scene refused while running is an
 ``error`` event in the summary and exit 1.
@@ -19,7 +19,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="scenario_command", metavar="ACTION", required=True)
     run = sub.add_parser("run", help="run a scenario file headless")
     run.add_argument("file", metavar="FILE", help="scenario TOML file (docs/scenarios.md)")
-    run.add_argument("--out", required=True, metavar="DIR", help="directory for recording.prec and summary.json")
+    run.add_argument("--out", required=True, metavar="DIR", help="directory for recording.rec and summary.json")
     run.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
                      help="simulated tick rate (default: the file's rate, else 60)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 import protocol
-from clients.recording import RecordingWriter
+from protocol.recording import RecordingWriter
 from server.kinematics import forward_kinematics, sensor_spheres
 from server.model import build_model
 

@@ -194,7 +194,7 @@ def test_channels_follow_the_axis_table(recorded):
 
 def test_custom_hand_length_offsets_come_from_the_recording(tmp_path):
     """The model message has no hand length: offsets are measured, not rebuilt."""
-    from clients.recording import RecordingWriter
+    from protocol.recording import RecordingWriter
     from tests.clients.helpers import base_pose, model_message, motion, posture_message
 
     model = build_model(1.75, hand_length=0.22)

@@ -9,8 +9,8 @@ import sys
 import pytest
 
 import protocol
-from clients.errors import RecordingError
-from clients.recording import MAGIC, RecordingWriter, read_recording
+from protocol.recording import RecordingError
+from protocol.recording import MAGIC, RecordingWriter, read_recording
 from tests.clients.helpers import T0_NS, write_recording
 
 
@@ -150,8 +150,8 @@ def test_flush_happens_when_the_oldest_record_is_due(tmp_path):
 
 
 def test_module_imports_no_zmq_or_heavy_packages():
-    code = ("import sys, clients.recording; "
-            "bad = [m for m in ('zmq', 'numpy', 'matplotlib', 'trimesh', 'scipy', 'protocol') if m in sys.modules]; "
+    code = ("import sys, protocol.recording; "
+            "bad = [m for m in ('zmq', 'matplotlib', 'trimesh', 'scipy') if m in sys.modules]; "
             "print(bad)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=os.path.dirname(os.path.dirname(os.path.dirname(__file__))), check=True)
@@ -175,41 +175,3 @@ def test_any_bytes_after_a_header_read_cleanly(tmp_path_factory, garbage, keep):
     got = list(r)
     assert len(got) >= keep and all(m.kind == "ok" for _, _, m in got[:keep])
     assert r.dropped_bytes <= len(garbage)
-
-
-def _stream_file(path, messages, tail=b""):
-    """The headless scenario runner's format: JSON header, msgpack [topic, payload] stream."""
-    import json
-
-    import msgpack
-
-    with open(path, "wb") as f:
-        f.write(json.dumps({"format": "prehension-recording", "version": 1, "scenario": "t"}).encode() + b"\n")
-        for msg in messages:
-            topic, payload = protocol.encode(msg)
-            f.write(msgpack.packb([topic.decode(), payload], use_bin_type=True))
-        f.write(tail)
-
-
-def test_reads_the_scenario_runner_stream_format(tmp_path):
-    import numpy as np
-
-    path = tmp_path / "run.prec"
-    msgs = [protocol.Event("a", 5), protocol.Posture("ann", 1, 7, np.zeros(1), np.zeros((1, 3)), np.zeros((0, 4)),
-                                                     np.zeros(0, bool)), protocol.Event("b", 9)]
-    _stream_file(path, msgs)
-    r = read_recording(path)
-    assert r.meta["scenario"] == "t" and r.kind == "stream"
-    got = list(r)
-    assert [(t, topic) for t, topic, _ in got] == [(5, "event"), (7, "posture/ann"), (9, "event")]
-    assert r.dropped_bytes == 0 and r.tail_error is None
-    full = path.read_bytes()
-    path.write_bytes(full[:-3])  # a cut last record
-    r = read_recording(path)
-    assert len(list(r)) == 2 and r.dropped_bytes > 0 and r.tail_error == "truncated record"
-    _stream_file(path, msgs[:1], tail=b"\x93\x01\x02\x03" + b"junk")  # an array that is not [topic, payload]
-    r = read_recording(path)
-    assert len(list(r)) == 1 and r.tail_error == "record is not [topic, payload]" and r.dropped_bytes == 8
-    path.write_bytes(b'{"format": "other"}\n')
-    with pytest.raises(RecordingError, match="not a prehension recording"):
-        read_recording(path)

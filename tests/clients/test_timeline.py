@@ -7,7 +7,7 @@ import pytest
 
 import protocol
 from clients.errors import ExportError
-from clients.recording import RecordingWriter
+from protocol.recording import RecordingWriter
 from clients.timeline import frame_times, load_timeline
 from server.model import build_model
 from tests.clients.helpers import T0_NS, base_pose, model_message, posture_message

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 import protocol
-from clients.recording import read_recording
+from protocol.recording import read_recording
 from tests.conftest import ROOT, cli_env
 
 pytestmark = pytest.mark.e2e

@@ -12,7 +12,7 @@ import numpy as np
 import zmq
 
 import protocol
-from clients.recording import read_recording
+from protocol.recording import read_recording
 from tests.conftest import ROOT, cli_env
 
 RATE_HZ = 200.0

@@ -63,7 +63,7 @@ def test_run_writes_recording_and_summary(run_cli, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert [e["kind"] for e in summary["events"]] == ["grasp_started", "grasped"]
     assert summary["rate_hz"] == 20
-    assert (out / "recording.prec").read_bytes().startswith(b'{"format": "prehension-recording"')
+    assert (out / "recording.rec").read_bytes().startswith(b"PREHENSION-RECORDING 1 ")
 
 
 def test_refused_command_is_an_error_event_and_exit_1(run_cli, tmp_path):

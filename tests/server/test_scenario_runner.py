@@ -13,7 +13,8 @@ from server.kinematics import forward_kinematics, volume_poses
 from server.model import build_model
 from server.objects import make_object
 from server.scenario_file import load_scenario
-from server.scenario_runner import RecordingError, read_header, read_recording, run_scenario
+from protocol.recording import RecordingError, read_recording as open_recording
+from server.scenario_runner import run_scenario
 from server.scene import base_pose
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -95,42 +96,47 @@ def test_example_runs_with_its_events_and_no_deep_sensor(name, tmp_path):
         assert g["object_contacts"] > 0 or name == "handshake.toml"
         assert (g["quality"] is not None) == (g["object_contacts"] > 0)
     assert summary["max_penetration_m"] <= 1e-3
-    messages = list(read_recording(tmp_path / "recording.prec"))
+    messages = messages_of(tmp_path / "recording.rec")
     assert {type(m) for m in messages} >= {protocol.Model, protocol.Posture, protocol.Scene, protocol.Event}
     depths = _penetrations(scenario, messages)
     assert len(depths) >= 10  # postures are recorded when an actor moved, and once a second
     # float32 on the wire: allow 0.05 mm of rounding on top of the 1 mm
     assert max(depths) <= 1.05e-3, max(depths)
-    assert read_header(tmp_path / "recording.prec")["rate"] == RATE
+    assert open_recording(tmp_path / "recording.rec").meta["rate"] == RATE
+
+
+def messages_of(path):
+    """The decoded messages of a recording, in order."""
+    return [msg for _, _, msg in open_recording(path)]
 
 
 def test_same_file_same_frames(tmp_path):
     scenario = load_scenario(EXAMPLES / "give_and_back.toml")
     run_scenario(scenario, tmp_path / "a", RATE, quality=False)
     run_scenario(scenario, tmp_path / "b", RATE, quality=False)
-    assert (tmp_path / "a" / "recording.prec").read_bytes() == (tmp_path / "b" / "recording.prec").read_bytes()
+    assert (tmp_path / "a" / "recording.rec").read_bytes() == (tmp_path / "b" / "recording.rec").read_bytes()
 
 
 def test_held_object_follows_in_the_recording(tmp_path):
     scenario = load_scenario(EXAMPLES / "give_and_back.toml")
     run_scenario(scenario, tmp_path, RATE, quality=False)
-    holders = [o.held_by for m in read_recording(tmp_path / "recording.prec") if isinstance(m, protocol.Scene)
+    holders = [o.held_by for m in messages_of(tmp_path / "recording.rec") if isinstance(m, protocol.Scene)
                for o in m.objects if o.name == "bottle"]
     assert holders[0] is None and "alice" in holders and "bob" in holders
 
 
 def test_bad_recording_is_refused(tmp_path):
-    bad = tmp_path / "x.prec"
+    bad = tmp_path / "x.rec"
     bad.write_bytes(b"hello\n")
     with pytest.raises(RecordingError):
-        list(read_recording(bad))
-    cut = tmp_path / "cut.prec"
+        messages_of(bad)
+    cut = tmp_path / "cut.rec"
     scenario = load_scenario(EXAMPLES / "two_hands_mesh_head.toml")
     run_scenario(scenario, tmp_path / "run", RATE, quality=False)
-    data = (tmp_path / "run" / "recording.prec").read_bytes()
+    data = (tmp_path / "run" / "recording.rec").read_bytes()
     cut.write_bytes(data[:-7])  # a crashed writer: the last frame is cut short
-    whole = list(read_recording(tmp_path / "run" / "recording.prec"))
-    assert len(list(read_recording(cut))) == len(whole) - 1
+    whole = messages_of(tmp_path / "run" / "recording.rec")
+    assert len(messages_of(cut)) == len(whole) - 1
 
 
 def test_timeline_player_gives_each_entry_once_in_order():

@@ -22,15 +22,9 @@ was still in its buffer (< 100 ms); what reached the kernel survives. The reader
 at the first record that is incomplete, over the size limit or fails its CRC (a torn
 tail, or the zeros a power loss can leave), and reports how many bytes it dropped.
 
-The reader also reads the headless scenario runner's stream format
-(``server/scenario_runner.py``): a JSON header line ``{"format":
-"prehension-recording", "version": 1, ...}`` then a bare msgpack stream of
-``[topic (str), payload (bin)]`` arrays, without receive times or checksums; there a
-record's time is its message's ``t_ns`` (the previous record's for a model).
-
-This module imports only the standard library and msgpack at the top (protocol is
-imported when messages are decoded or encoded), so the scenario runner and the server
-can use it cheaply. No ZeroMQ here.
+This is the project's one recording format: ``prehension record`` and the headless
+scenario runner (``prehension scenario run``, with simulated times) both write it;
+the exporters, the renderer and the tests read it. No ZeroMQ here.
 """
 
 from __future__ import annotations
@@ -48,7 +42,13 @@ from typing import Any, Callable
 
 import msgpack
 
-from clients.errors import RecordingError
+from protocol.errors import ProtocolError
+
+
+class RecordingError(ProtocolError):
+    """A recording file cannot be opened, is not a recording, or cannot be written."""
+
+    default_reason = "bad_recording"
 
 log = logging.getLogger(__name__)
 
@@ -176,7 +176,7 @@ class RecordingWriter:
 
     def write_message(self, msg: Any, t_ns: int | None = None) -> None:
         """Append a protocol message (Model, Posture, Scene, Event, Hand), encoded."""
-        import protocol
+        import protocol  # the package itself: encode/decode are imported lazily
 
         topic, payload = protocol.encode(msg)
         self.write(topic, payload, t_ns)
@@ -283,12 +283,7 @@ class RecordingReader:
                 line = f.readline(MAX_HEADER_BYTES)
         except OSError as exc:
             raise RecordingError(f"cannot read {self.path}: {exc.strerror}") from None
-        if line.startswith(b"{"):
-            self.meta, self.version = _parse_stream_header(line, self.path)
-            self.kind = "stream"
-        else:
-            self.meta, self.version = _parse_header(line, self.path)
-            self.kind = "records"
+        self.meta, self.version = _parse_header(line, self.path)
         self._start = len(line)
 
     def records(self) -> Iterator[tuple[int, str, bytes]]:
@@ -296,9 +291,6 @@ class RecordingReader:
         self.count = 0
         self.dropped_bytes = 0
         self.tail_error = None
-        if self.kind == "stream":
-            yield from self._stream_records()
-            return
         with open(self.path, "rb", buffering=1 << 16) as reader:
             size = os.fstat(reader.fileno()).st_size
             reader.seek(self._start)
@@ -335,50 +327,8 @@ class RecordingReader:
                 self.count += 1
                 yield t_ns, topic, payload
 
-    def _stream_records(self) -> Iterator[tuple[int, str, bytes]]:
-        limit = MAX_RECORD_BYTES
-        unpacker = msgpack.Unpacker(raw=False, max_buffer_size=limit, max_str_len=limit, max_bin_len=limit,
-                                    max_array_len=limit, max_map_len=limit // 2, max_ext_len=limit)
-        t_last = 0
-        with open(self.path, "rb") as f:
-            size = os.fstat(f.fileno()).st_size
-            f.seek(self._start)
-            problem = None
-            done = 0  # bytes of the stream before the item being read
-            while problem is None:
-                chunk = f.read(1 << 16)
-                if not chunk:
-                    break
-                try:
-                    unpacker.feed(chunk)
-                except msgpack.BufferFull:
-                    problem = "record over the size limit"
-                    break
-                while True:
-                    done = unpacker.tell()
-                    try:
-                        item = next(unpacker)
-                    except StopIteration:
-                        break
-                    except Exception:  # noqa: BLE001 - any unpacker failure: a corrupt tail
-                        problem = "not msgpack"
-                        break
-                    if (type(item) is not list or len(item) != 2 or type(item[0]) is not str
-                            or type(item[1]) is not bytes or not item[0].isascii()):
-                        problem = "record is not [topic, payload]"
-                        break
-                    t_last = _payload_time(item[1], t_last)
-                    self.count += 1
-                    yield t_last, item[0], item[1]
-            consumed = unpacker.tell() if problem is None else done
-            self.dropped_bytes = size - self._start - consumed
-            if self.dropped_bytes:
-                self.tail_error = problem or "truncated record"
-                log.warning("%s: %s at byte %d; dropped the last %d bytes", self.path, self.tail_error,
-                            self._start + consumed, self.dropped_bytes)
-
     def __iter__(self) -> Iterator[tuple[int, str, Any]]:
-        import protocol
+        import protocol  # the package itself: encode/decode are imported lazily
 
         limit = protocol.DEFAULT_MAX_SIZE if self.max_size is None else self.max_size
         self.invalid = 0
@@ -426,29 +376,6 @@ def _parse_header(line: bytes, path: Path) -> tuple[dict[str, Any], int]:
         if isinstance(loaded, dict):
             meta = loaded
     return meta, version
-
-
-def _parse_stream_header(line: bytes, path: Path) -> tuple[dict[str, Any], int]:
-    try:
-        head = json.loads(line)
-    except ValueError:
-        raise RecordingError(f"{path} is not a prehension recording (bad header)") from None
-    if not isinstance(head, dict) or head.get("format") != "prehension-recording":
-        raise RecordingError(f"{path} is not a prehension recording (bad header)")
-    if head.get("version") != 1:
-        raise RecordingError(f"{path}: recording format version {head.get('version')!r} is not supported")
-    return head, 1
-
-
-def _payload_time(payload: bytes, previous: int) -> int:
-    """The ``t_ns`` of a payload map, or ``previous`` (models carry no time)."""
-    try:
-        data = msgpack.unpackb(payload, raw=False, max_str_len=len(payload), max_bin_len=len(payload),
-                               max_array_len=len(payload), max_map_len=len(payload) // 2, max_ext_len=0)
-    except Exception:  # noqa: BLE001 - an unreadable payload is counted when it is decoded
-        return previous
-    t = data.get("t_ns") if isinstance(data, dict) else None
-    return t if type(t) is int and t >= 0 else previous
 
 
 def _split_body(body: bytes) -> tuple[str, bytes] | None:
