@@ -94,3 +94,23 @@ class CommandClient:
         reply = protocol.decode_reply(self.sock.recv())
         assert reply.id == self.n
         return reply
+
+
+def start_cli(*args: str, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE) -> subprocess.Popen:
+    """Start ``python -m prehension ARGS`` as a real background process."""
+    return subprocess.Popen([sys.executable, "-m", "prehension", *map(str, args)], env=cli_env(), cwd=ROOT,
+                            stdout=stdout, stderr=stderr, text=True)
+
+
+def stop_process(proc: subprocess.Popen, timeout: float = 10) -> str:
+    """SIGTERM, then SIGKILL after ``timeout`` s; returns what it wrote to a piped stderr."""
+    import signal
+
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+    return proc.stderr.read() if proc.stderr is not None and not proc.stderr.closed else ""

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import signal
-import socket
 import subprocess
 import sys
 import time
@@ -20,33 +18,14 @@ import pytest
 import protocol
 from protocol.recording import read_recording
 from tests.conftest import ROOT, cli_env
+from tests.conftest import free_ports as _ports, stop_process as _stop
 
 pytestmark = pytest.mark.e2e
-
-
-def _ports(n: int) -> list[int]:
-    socks = [socket.socket() for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
 
 
 def _cli(*args, timeout: float = 30) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "prehension", *map(str, args)], env=cli_env(), cwd=ROOT,
                           capture_output=True, text=True, timeout=timeout)
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=8)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
 
 
 class KeyedServer:

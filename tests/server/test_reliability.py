@@ -6,9 +6,6 @@ Run with ``-s`` to see the measured figures (they go into docs/reliability.md).
 from __future__ import annotations
 
 import signal
-import socket
-import subprocess
-import sys
 import time
 
 import msgpack
@@ -16,36 +13,11 @@ import pytest
 import zmq
 
 import protocol
-from tests.conftest import ROOT, cli_env
+from tests.conftest import free_ports as _ports, start_cli as _start, stop_process as _stop
 
 pytestmark = pytest.mark.e2e
 
 RATE = 60.0
-
-
-def _ports(n: int) -> list[int]:
-    socks = [socket.socket() for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
-def _start(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "prehension", *args], env=cli_env(), cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 class _Commands:

@@ -24,7 +24,7 @@ import protocol
 from server import snapshot as sn
 from server.command_schema import parse_command
 from server.scene import Scene, SceneError
-from tests.conftest import ROOT, cli_env
+from tests.conftest import ROOT, cli_env, free_ports as _ports
 from zmq.utils.monitor import recv_monitor_message
 
 
@@ -246,18 +246,6 @@ def test_keeper_writes_structure_at_once_and_postures_at_5_hz(tmp_path, held_sce
 # -- the server, killed and restarted ---------------------------------------------------------
 
 RATE = 60.0
-
-
-def _ports(n: int) -> list[int]:
-    import socket
-
-    socks = [socket.socket() for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
 
 
 class _Server:
