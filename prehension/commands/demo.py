@@ -79,7 +79,7 @@ class _Procs:
 
 
 def run(args: argparse.Namespace) -> int:
-    import zmq
+    from clients.errors import ClientError
 
     scenario = _scenario_path(args)
     from server.scenario_file import load_scenario
@@ -101,8 +101,6 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    ctx = zmq.Context()
-    req = None
     try:
         print("[1/4] glove daemon on the synthetic glove", flush=True)
         procs.start("glove daemon", "glove", "--device", "sim:?rate=60", "--name", "right", "--bind", glove_ep,
@@ -110,12 +108,12 @@ def run(args: argparse.Namespace) -> int:
         print("[2/4] motion server with", scenario.name, flush=True)
         procs.start("server", "server", "--bind-pub", pub_ep, "--bind-cmd", cmd_ep, "--glove", f"right={glove_ep}",
                     "--scenario", str(scenario), log=out / "server.log")
-        req = _client(ctx, cmd_ep)
-        _call(req, "ping", timeout=60)
-        _call(req, "add_actor", name="glover", position=[0.0, -1.2, 0.0], yaw=0.0)
-        _call(req, "add_object", name="glove_ball", shape="sphere", params={"radius": 0.03},
+        call = _caller(cmd_ep)
+        call("ping", timeout=60)
+        call("add_actor", name="glover", position=[0.0, -1.2, 0.0], yaw=0.0)
+        call("add_object", name="glove_ball", shape="sphere", params={"radius": 0.03},
               pose=[[1, 0, 0, 0.45], [0, 1, 0, -1.2 - 0.10], [0, 0, 1, 1.04], [0, 0, 0, 1]])
-        _call(req, "attach_glove", actor="glover", side="right", glove="right")
+        call("attach_glove", actor="glover", side="right", glove="right")
         if args.headless:
             print("[3/4] recording the stream", flush=True)
             procs.start("recorder", "record", "--server", pub_ep, "--out", str(out / "demo.rec"), log=out / "record.log")
@@ -129,18 +127,15 @@ def run(args: argparse.Namespace) -> int:
         while not interrupted and (duration is None or time.monotonic() - start < duration):
             time.sleep(1.0)
             procs.check()
-            stats = _call(req, "stats")
+            stats = call("stats")
             print(f"      t={time.monotonic() - start:5.1f}s  tick {stats['tick_rate_hz']:5.1f} Hz  "
                   f"glove frames {stats['frames_in']:6d}  postures out {stats['postures_out']:7d}  "
                   f"drops {stats['drops_total']}", flush=True)
         if args.headless:
             _finish_headless(procs, out, stats, scenario)
-    except (zmq.ZMQError, TimeoutError) as exc:
+    except ClientError as exc:
         raise CliError(f"the demo's server did not answer: {exc}") from None
     finally:
-        if req is not None:
-            req.close(0)
-        ctx.destroy(0)
         procs.stop()
     return 0
 
@@ -159,22 +154,16 @@ def _finish_headless(procs: _Procs, out: Path, stats: dict, scenario: Path) -> N
     print(f"      wrote {out / 'demo.gif'} and {out / 'summary.json'}", flush=True)
 
 
-def _client(ctx, endpoint: str):
-    import zmq
-
-    sock = ctx.socket(zmq.REQ)
-    sock.setsockopt(zmq.LINGER, 0)
-    sock.connect(endpoint)
-    return sock
-
-
-def _call(sock, cmd: str, timeout: float = 30, **args) -> dict:
+def _caller(endpoint: str):
+    """call(cmd, timeout=30, **fields) -> result map, through clients.control (one REQ
+    socket per command, the way `prehension ctl` talks to the server)."""
     import protocol
+    from clients.control import send_request
 
-    sock.send(protocol.encode_request(protocol.Request(1, cmd, args)))
-    if not sock.poll(timeout * 1000):
-        raise TimeoutError(f"no reply to {cmd} within {timeout:g} s")
-    reply = protocol.decode_reply(sock.recv())
-    if not reply.ok:
-        raise CliError(f"{cmd}: {reply.error.code}: {reply.error.message}")
-    return dict(reply.result)
+    def call(cmd: str, timeout: float = 30, **args) -> dict:
+        reply = send_request(endpoint, protocol.encode_request(protocol.Request(1, cmd, args)), 1, timeout)
+        if not reply.ok:
+            raise CliError(f"{cmd}: {reply.error.code}: {reply.error.message}")
+        return dict(reply.result)
+
+    return call

@@ -13,25 +13,18 @@ import pytest
 import zmq
 
 import protocol
-from tests.conftest import free_ports as _ports, start_cli as _start, stop_process as _stop
+from tests.conftest import CommandClient, free_ports as _ports, start_cli as _start, stop_process as _stop
 
 pytestmark = pytest.mark.e2e
 
 RATE = 60.0
 
 
-class _Commands:
-    def __init__(self, ctx: zmq.Context, endpoint: str):
-        self.sock = ctx.socket(zmq.REQ)
-        self.sock.setsockopt(zmq.LINGER, 0)
-        self.sock.setsockopt(zmq.RCVTIMEO, 20000)
-        self.sock.connect(endpoint)
-        self.n = 0
+class _Commands(CommandClient):
+    """The fixtures module's command client, asserting each reply is ok."""
 
     def call(self, cmd: str, **args):
-        self.n += 1
-        self.sock.send(protocol.encode_request(protocol.Request(self.n, cmd, args)))
-        reply = protocol.decode_reply(self.sock.recv())
+        reply = super().call(cmd, **args)
         assert reply.ok, (cmd, reply.error)
         return reply.result
 
