@@ -1,6 +1,6 @@
 """Encode/decode rates of the wire protocol, against json as a peer.
 
-Run from the checkout root:  python benchmarks/protocol.py [--runs 7] [--seconds 0.2]
+Run from the checkout root:  python benchmarks/codec.py [--runs 7] [--seconds 0.2]
 
 For a hand frame (16 values) and a posture (100 joints, 40 sensors, 60 DOFs) it times
 ``protocol.encode`` + ``protocol.decode`` (with every validation) and, as peers on the
