@@ -60,6 +60,55 @@ def _frames(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, ba
     return rot, pos
 
 
+@lru_cache(maxsize=64)
+def _state_tables(model: ActorModel):
+    """Sensor and body-volume carriers of a model, for :func:`actor_state`."""
+    vol_joint = np.array([v.joint for v in model.volumes], dtype=np.int64)
+    vol_local = np.ascontiguousarray(np.array([v.local_pose for v in model.volumes], dtype=np.float64).reshape(-1, 4, 4))
+    return (np.asarray(model.sensor_joint, dtype=np.int64), np.ascontiguousarray(model.sensor_offset, dtype=np.float64),
+            np.ascontiguousarray(model.sensor_radius, dtype=np.float64), vol_joint, vol_local)
+
+
+@njit(cache=True)
+def _state(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, base_p,
+           sensor_joint, sensor_offset, sensor_radius, vol_joint, vol_local):
+    rot, pos = _frames(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, base_p)
+    m = sensor_joint.shape[0]
+    spheres = np.empty((m, 4))
+    for i in range(m):
+        j = sensor_joint[i]
+        for r in range(3):
+            spheres[i, r] = pos[j, r] + (rot[j, r, 0] * sensor_offset[i, 0] + rot[j, r, 1] * sensor_offset[i, 1]
+                                         + rot[j, r, 2] * sensor_offset[i, 2])
+        spheres[i, 3] = sensor_radius[i]
+    V = vol_joint.shape[0]
+    vols = np.zeros((V, 4, 4))
+    for v in range(V):
+        j = vol_joint[v]
+        CR = base_R if j < 0 else rot[j]
+        CP = base_p if j < 0 else pos[j]
+        for r in range(3):
+            for k in range(4):
+                vols[v, r, k] = CR[r, 0] * vol_local[v, 0, k] + CR[r, 1] * vol_local[v, 1, k] \
+                    + CR[r, 2] * vol_local[v, 2, k]
+            vols[v, r, 3] += CP[r]
+        vols[v, 3, 3] = 1.0
+    return rot, pos, spheres, vols
+
+
+def actor_state(model: ActorModel, q_deg: np.ndarray, base: np.ndarray) -> tuple[Frames, np.ndarray, np.ndarray]:
+    """One posture's frames, sensor spheres (m, 4) and body-volume poses (V, 4, 4), in
+    one compiled call: what ``Actor.refresh`` needs, equal to
+    ``forward_kinematics`` + ``sensor_spheres`` + ``volume_poses`` within 1e-12."""
+    q = np.asarray(q_deg, dtype=np.float64)
+    if q.shape != (model.n_dofs,) or not np.all(np.isfinite(q)):
+        raise ModelError(f"posture must be {model.n_dofs} finite values, got shape {q.shape}")
+    B = np.asarray(base, dtype=np.float64)
+    rot, pos, spheres, vols = _state(*_tables(model), np.radians(q), np.ascontiguousarray(B[:3, :3]),
+                                     np.ascontiguousarray(B[:3, 3]), *_state_tables(model))
+    return Frames(rot, pos), spheres, vols
+
+
 def forward_kinematics_one(model: ActorModel, q_deg: np.ndarray, base: np.ndarray | None = None) -> Frames:
     """World frames of every joint for one posture q_deg (n,) degrees, base (4, 4) world
     pose of the body frame (identity by default). Raises ModelError on a wrong shape or

@@ -121,8 +121,24 @@ def chain_fk(chain: ArmChain, theta: np.ndarray):
     return Rw, pw, R @ chain.tool_rotation, p + R @ chain.tool_offset
 
 
+def _validate_one(T: np.ndarray) -> np.ndarray:
+    """_validate_targets for one (4, 4) float target, in plain Python arithmetic (the
+    numpy checks cost ~25 µs, a third of a warm solve)."""
+    if not np.isfinite(T).all():
+        raise IKError("target contains non-finite values")
+    (a, b, c), (d, e, f), (g, h, i) = T[0, :3].tolist(), T[1, :3].tolist(), T[2, :3].tolist()
+    gram = (a * a + b * b + c * c - 1, d * d + e * e + f * f - 1, g * g + h * h + i * i - 1,
+            a * d + b * e + c * f, a * g + b * h + c * i, d * g + e * h + f * i)
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if max(abs(x) for x in gram) > 1e-6 or abs(det - 1.0) > 1e-6:
+        raise IKError("target rotation is not a rotation matrix")
+    return T
+
+
 def _validate_targets(targets: np.ndarray) -> np.ndarray:
     T = np.asarray(targets, float)
+    if T.shape == (4, 4):
+        return _validate_one(T)
     if T.ndim < 2 or T.shape[-2:] != (4, 4):
         raise IKError(f"targets must be (..., 4, 4) poses, got shape {T.shape}")
     if not np.isfinite(T).all():
@@ -158,6 +174,7 @@ class ArmIK:
         rng = np.random.default_rng(seed)
         random_starts = mid + half * rng.uniform(-RESTART_SPREAD, RESTART_SPREAD, size=(max(restarts - 1, 0), 11))
         self._starts = np.ascontiguousarray(np.vstack([c.natural[None], random_starts])[:max(restarts, 0)])
+        self._no_starts = np.zeros((0, 11))
 
     def solve(self, target: np.ndarray, initial: np.ndarray | None = None) -> IKResult:
         """Solve one target (4, 4) from ``initial`` (n,) degrees (default: rest)."""
@@ -173,6 +190,21 @@ class ArmIK:
             raise IKError(f"solve_batch takes (B, 4, 4) targets, got shape {T.shape}")
         return self._solve(T, self._initial(initial, T.shape[0]))
 
+    def track(self, target: np.ndarray, current: np.ndarray) -> IKResult:
+        """Follow a moving target (a glove frame) from ``current`` (n,) degrees: one
+        warm-started solve and no restarts. A tracked hand must not jump to another arm
+        configuration from one frame to the next, and an unreachable target (the glove
+        held out of reach) then costs one solve instead of 1 + RESTARTS; the arm ends as
+        close as it gets and follows on from there. IKError on a bad target or posture."""
+        T = _validate_targets(target)
+        if T.shape != (4, 4):
+            raise IKError(f"track takes one (4, 4) target, got shape {T.shape}")
+        q = np.asarray(current, float)
+        if q.shape != (self.model.n_dofs,) or not np.isfinite(q).all():
+            raise IKError(f"current posture must be {self.model.n_dofs} finite degrees")
+        lo, hi = self.model.dof_limits[:, 0], self.model.dof_limits[:, 1]
+        return self._solve(T[None], np.minimum(np.maximum(q, lo), hi)[None], self._no_starts)[0]
+
     def _initial(self, initial, B: int) -> np.ndarray:
         n = self.model.n_dofs
         if initial is None:
@@ -187,12 +219,13 @@ class ArmIK:
         lo, hi = self.model.dof_limits[:, 0], self.model.dof_limits[:, 1]
         return np.broadcast_to(np.minimum(np.maximum(q, lo), hi), (B, n))
 
-    def _solve(self, T: np.ndarray, q0: np.ndarray) -> list[IKResult]:
+    def _solve(self, T: np.ndarray, q0: np.ndarray, starts: np.ndarray | None = None) -> list[IKResult]:
         c = self.chain
         theta0 = np.ascontiguousarray(np.radians(q0[:, c.dofs]))
         theta, pe, oe, its, reason, reached = ik_kernel.solve_batch(
             c.offsets, c.axes, c.tool_offset, c.tool_rotation, c.lower, c.upper, c.natural,
-            np.ascontiguousarray(T), theta0, self._starts, self.orientation_weight * ORIENTATION_SCALE,
+            np.ascontiguousarray(T), theta0, self._starts if starts is None else starts,
+            self.orientation_weight * ORIENTATION_SCALE,
             self.max_iterations, NULL_SPACE_GAIN, DAMPING, MAX_STEP_RAD,
             0.5 * POSITION_TOLERANCE, np.radians(0.5 * ORIENTATION_TOLERANCE_DEG),
             POSITION_TOLERANCE, np.radians(ORIENTATION_TOLERANCE_DEG))

@@ -319,12 +319,22 @@ class ActorModel:
             raise ModelError(f"unknown sensor {name!r}") from None
 
     def arm_dofs(self, side: str) -> np.ndarray:
-        """DOF indices of one side's 11-DOF arm chain, clavicle to wrist."""
-        return np.array([self.dof(PREFIX[_side(side)] + d) for d in ARM_DOFS])
+        """DOF indices of one side's 11-DOF arm chain, clavicle to wrist (read-only)."""
+        return self._side_dofs[_side(side)][0]
 
     def hand_dofs(self, side: str) -> np.ndarray:
-        """DOF indices of one side's 23 hand DOFs."""
-        return np.array([self.dof(PREFIX[_side(side)] + d) for d in HAND_DOFS])
+        """DOF indices of one side's 23 hand DOFs (read-only)."""
+        return self._side_dofs[_side(side)][1]
+
+    @cached_property
+    def _side_dofs(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        out = {}
+        for side in SIDES:
+            arm = np.array([self.dof(PREFIX[side] + d) for d in ARM_DOFS])
+            hand = np.array([self.dof(PREFIX[side] + d) for d in HAND_DOFS])
+            arm.flags.writeable = hand.flags.writeable = False
+            out[side] = (arm, hand)
+        return out
 
     def hand_center_joint(self, side: str) -> int:
         return self.joint(PREFIX[_side(side)] + "hand_center")

@@ -13,7 +13,7 @@ import protocol
 from server.errors import ServerError
 from server.grasp_frame import FrameSearch
 from server.ik import ArmIK
-from server.kinematics import forward_kinematics, sensor_spheres, volume_poses
+from server.fk_kernel import actor_state
 from server.model import PREFIX, SIDES, ActorModel
 from server.motion import JointTrajectory
 from server.objects import SolidObject, make_object
@@ -95,6 +95,7 @@ class Actor:
         self.name = name
         self.model = model
         self.base = base
+        self.base_inverse = np.linalg.inv(base)  # the base never changes after creation
         self.q = model.rest_posture()
         self.hands = {side: HandTimeline(side) for side in SIDES}
         self.search = FrameSearch(model, base)
@@ -108,27 +109,53 @@ class Actor:
         self._local_centres = np.array([o.center for o in self._local_volumes])
         self._local_radii = np.array([o.bounding_radius for o in self._local_volumes])
         self.version = 0  # +1 at every posture change
-        self._volumes_version = -1
+        self._posed = np.full(len(model.volumes), -1)  # posture version each volume object was posed at
+        self._bound: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
+        self._bound_version = -1
         self.refresh()
 
     def refresh(self) -> None:
         """Recompute the world frames, sensors and body volume poses from ``q``."""
-        self.frames = forward_kinematics(self.model, self.q, self.base)
-        self.spheres = sensor_spheres(self.model, self.frames)
-        self.volume_pose = volume_poses(self.model, self.frames, self.base)
+        self.frames, self.spheres, self.volume_pose = actor_state(self.model, self.q, self.base)
         self.version += 1
+
+    def bound(self) -> tuple[np.ndarray, float]:
+        """(centre (3,) world, radius metres) of a sphere enclosing every sensor sphere
+        and every body volume's bounding sphere: the broad phase that lets another
+        hand skip this whole actor (cached per posture version)."""
+        if self._bound_version != self.version:
+            vc, _ = self.volume_spheres()
+            points = np.concatenate([vc, self.spheres[:, :3]])
+            centre = 0.5 * (points.min(axis=0) + points.max(axis=0))  # the box centre: a tight-ish sphere
+            r = max(float(np.max(np.linalg.norm(vc - centre, axis=1) + self._local_radii)),
+                    float(np.max(np.linalg.norm(self.spheres[:, :3] - centre, axis=1) + self.spheres[:, 3])))
+            self._bound, self._bound_version = (centre, r), self.version
+        return self._bound
+
+    def volume_spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """(V, 3) world centres and (V,) radii of the body volumes' bounding spheres."""
+        R, t = self.volume_pose[:, :3, :3], self.volume_pose[:, :3, 3]
+        return np.einsum("vij,vj->vi", R, self._local_centres) + t, self._local_radii
 
     def hand_center(self, side: str) -> np.ndarray:
         return self.frames.pose(self.model.hand_center_joint(side))
 
-    def volumes(self, exclude: str | None = None) -> list[tuple[str, SolidObject]]:
-        """(name, object) of the body volumes, world-posed; ``exclude`` a volume name."""
-        if self._volumes_version != self.version:  # posed lazily: most frames never ask
-            for obj, pose in zip(self._volume_objects, self.volume_pose):
-                obj.pose = pose
-            self._volumes_version = self.version
-        return [(f"{self.name}.{v.name}", o) for v, o in zip(self.model.volumes, self._volume_objects)
-                if v.name != exclude]
+    def volumes(self, exclude: str | None = None,
+                indices: np.ndarray | None = None) -> list[tuple[str, SolidObject]]:
+        """(name, object) of the body volumes, world-posed; ``exclude`` a volume name,
+        ``indices`` only those volumes (in model order). Posed lazily: most frames never
+        ask, and a hand near one forearm needs that forearm posed, not the whole body."""
+        chosen = range(len(self._volume_objects)) if indices is None else indices
+        out = []
+        for i in chosen:
+            v, obj = self.model.volumes[i], self._volume_objects[i]
+            if v.name == exclude:
+                continue
+            if self._posed[i] != self.version:
+                obj.pose = self.volume_pose[i]
+                self._posed[i] = self.version
+            out.append((f"{self.name}.{v.name}", obj))
+        return out
 
     def deepest_in_body(self, spheres: np.ndarray) -> tuple[float, int, int]:
         """Deepest of ``spheres`` (k, 4) world inside this actor's body volumes:

@@ -13,8 +13,6 @@ import numpy as np
 import protocol
 from server import command_schema as cs
 from server.errors import ServerError
-from server.fk_kernel import forward_kinematics_one
-from server.kinematics import sensor_spheres
 from server.grasp_decision import HandMeasures, decide
 from server.grasp_frame import GraspFrame, hand_shape
 from server.grasp_quality import grasp_quality
@@ -118,6 +116,7 @@ class _SequenceJob:
 LIVE_TOUCH = 1e-3
 #: Contacts a live hand needs on one object to hold it (thumb or palm against a finger).
 LIVE_MIN_CONTACTS = 2
+_HAND_DOF_INDEX = {name: i for i, name in enumerate(HAND_DOFS)}
 
 class Scene:
     """Actors, objects and hands, advanced by :meth:`step`.
@@ -217,33 +216,28 @@ class Scene:
         if target.shape != (4, 4) or not np.isfinite(target).all():
             raise SceneError("bad_request", "hand_center_world must be a finite (4, 4) pose")
         hand_dofs = a.model.hand_dofs(side)
-        goal = a.q[hand_dofs].copy()
+        goal = a.q[hand_dofs]  # a copy (fancy indexing)
         if flexion is not None:
             if isinstance(flexion, dict):
                 for name, value in flexion.items():
-                    if name not in HAND_DOFS:
+                    i = _HAND_DOF_INDEX.get(name)
+                    if i is None:
                         raise SceneError("bad_request", f"unknown hand DOF {name!r}")
-                    goal[HAND_DOFS.index(name)] = float(value)
+                    goal[i] = float(value)
             else:
                 values = np.asarray(flexion, float)
                 if values.shape != (len(HAND_DOFS),) or not np.isfinite(values).all():
                     raise SceneError("bad_request", f"flexion must be {len(HAND_DOFS)} finite degrees")
                 goal = values.copy()
-        result = a.ik[side].solve(np.linalg.inv(a.base) @ target, a.q)
+        result = a.ik[side].track(a.base_inverse @ target, a.q)
         arm = a.model.arm_dofs(side)
         a.q[arm] = result.posture[arm]
-        if hand.phase == "holding":
-            a.refresh()
-        else:
-            # Placing the fingers needs only the moved arm's frames and sensors, and it
-            # refreshes the actor itself: one compiled FK here instead of a full refresh
-            # (docs/performance.md; equal to the numpy FK within 1e-12 m).
-            a.frames = forward_kinematics_one(a.model, a.q, a.base)
-            a.spheres = sensor_spheres(a.model, a.frames)
+        a.refresh()
+        if hand.phase != "holding":  # a holding live hand keeps its fingers closed
             q_goal = a.q.copy()
             q_goal[hand_dofs] = goal
             q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
-            obstacles, _, spheres, _ = self._near_hands(a, (side,), *self._world_for(a, (side,), ""))
+            obstacles, _, spheres, _ = self._world_near(a, (side,), "")
             live.blocked_fingers(a, side, q_goal, obstacles, spheres)
             touching = live.touching(a, side, obstacles, spheres)
             hand.active = touching
@@ -754,8 +748,7 @@ class Scene:
         for side in job.sides:
             q = preshape(a.model, side, st, a.q) if job.decision is not None else a.q.copy()
             specs.append(ClosingHand(a.model, side, st, q, a.base, label=f"{a.name}/{side}"))
-        obstacles, obstacle_names, spheres, sphere_names = self._near_hands(a, job.sides,
-                                                                            *self._world_for(a, job.sides, name))
+        obstacles, obstacle_names, spheres, sphere_names = self._world_near(a, job.sides, name)
         result = close_hands(specs, [target, *obstacles], [name, *obstacle_names], spheres, sphere_names)
         job.closing = result
         for side, hres in zip(job.sides, result.hands):
@@ -905,54 +898,72 @@ class Scene:
 
     # -- world and targets -----------------------------------------------------------------------
 
-    def _world_for(self, a: Actor, sides, target: str):
-        """Obstacles and static spheres for ``a``'s closing hands: every other object, other
-        actors' body volumes, other actors' sensors and ``a``'s own other hand."""
+    def _world_near(self, a: Actor, sides, target: str):
+        """What ``a``'s closing or live hands ``sides`` could touch, with names: every other
+        object, other actors' body volumes, other actors' sensors and ``a``'s own other
+        hand, kept when within reach of one of the hand centers (REACH_PER_L hand lengths,
+        or less for a hand whose open extent is smaller; the closing itself then tests
+        every sensor against what is kept). Returns (obstacles, names, spheres (k, 4),
+        sphere names).
+
+        The cull runs while gathering, so its cost follows what is near, not the scene's
+        size: an actor whose bounding sphere (Actor.bound) is out of reach is skipped
+        whole (none of its volumes or sensors could pass the per-item test), and only the
+        body volumes that pass are posed."""
+        centres = np.array([a.hand_center(s)[:3, 3] for s in sides])
+        # the hand's own extent now (open), plus a margin for the thumb swinging over
+        own = np.concatenate([a.spheres[live.side_sensor_index(a.model, s)] for s in sides])
+
+        def gap(points: np.ndarray) -> np.ndarray:  # (k,) distance of points (k, 3) to the nearest hand center
+            d = points[:, None, :] - centres[None]
+            return np.sqrt(np.einsum("kci,kci->kc", d, d).min(axis=1))
+
+        extent = float(np.max(gap(own[:, :3]) + own[:, 3]))
+        reach = min(REACH_PER_L * a.model.hand_length, extent + REACH_MARGIN_PER_L * a.model.hand_length)
         obstacles, names = [], []
-        for n in self.object_names():
-            if n != target and not self._owned_by(n, a.name):
-                obstacles.append(self.get_object(n))
-                names.append(n)
+        candidates = [(n, self.get_object(n)) for n in self.object_names()
+                      if n != target and not self._owned_by(n, a.name)]
+        if candidates:
+            c = np.array([o.center for _, o in candidates])
+            r = np.array([o.bounding_radius for _, o in candidates])
+            for i in np.flatnonzero(gap(c) < reach + r):
+                names.append(candidates[i][0])
+                obstacles.append(candidates[i][1])
+        others = [o for o in self.actors.values() if o is not a]
+        bounds = [o.bound() for o in others]
+        near_actors = set()
+        if others:
+            c = np.array([b[0] for b in bounds])
+            r = np.array([b[1] for b in bounds])
+            near_actors = {others[i].name for i in np.flatnonzero(gap(c) < reach + r)}
         target_part = self.body_parts.get(target)
         spheres, sphere_names = [], []
+
+        def add_sensors(actor: Actor, idx: np.ndarray) -> None:
+            s = actor.spheres[idx]
+            near = idx[gap(s[:, :3]) - s[:, 3] < reach]
+            spheres.append(actor.spheres[near])
+            sphere_names.extend(f"{actor.name}/{actor.model.sensor_names[i]}" for i in near)
+
         for other in self.actors.values():
             if other is a:
-                rest = [s for s in SIDES if s not in sides]
-                for s in rest:
-                    idx = [i for i in other.model.side_sensors(s) if other.contact_mask[i]]
-                    spheres.append(other.spheres[idx])
-                    sphere_names += [f"{other.name}/{other.model.sensor_names[i]}" for i in idx]
+                for s in SIDES:
+                    if s not in sides:
+                        idx = live.side_sensor_index(other.model, s)
+                        add_sensors(other, idx[other.contact_mask[idx]])
+                continue
+            if other.name not in near_actors:
                 continue
             exclude = None
             if target_part is not None and target_part.owner == other.name:
                 exclude = other.model.volumes[target_part.volume].name
-            for vn, vo in other.volumes(exclude):
+            vc, vr = other.volume_spheres()
+            for vn, vo in other.volumes(exclude, np.flatnonzero(gap(vc) < reach + vr)):
                 obstacles.append(vo)
                 names.append(vn)
-            idx = np.flatnonzero(other.contact_mask)
-            spheres.append(other.spheres[idx])
-            sphere_names += [f"{other.name}/{other.model.sensor_names[i]}" for i in idx]
+            add_sensors(other, np.flatnonzero(other.contact_mask))
         spheres = np.concatenate(spheres) if spheres else np.zeros((0, 4))
         return obstacles, names, spheres, sphere_names
-
-    def _near_hands(self, a: Actor, sides, obstacles, names, spheres, sphere_names):
-        """Keep the obstacles and static spheres a closing hand could reach: within
-        :data:`REACH_PER_L` hand lengths of one of the hand centers (a cull; the closing
-        itself tests every sensor against what is kept)."""
-        centres = np.array([a.hand_center(s)[:3, 3] for s in sides])
-        # the hand's own extent now (open), plus a margin for the thumb swinging over
-        own = np.concatenate([a.spheres[live.side_sensor_index(a.model, s)] for s in sides])
-        extent = np.max(np.linalg.norm(own[:, None, :3] - centres[None], axis=-1).min(axis=1) + own[:, 3])
-        reach = min(REACH_PER_L * a.model.hand_length, extent + REACH_MARGIN_PER_L * a.model.hand_length)
-        keep = [i for i, o in enumerate(obstacles)
-                if np.min(np.linalg.norm(centres - o.center, axis=1)) < reach + o.bounding_radius]
-        if len(spheres):
-            d = np.min(np.linalg.norm(spheres[:, None, :3] - centres[None], axis=-1), axis=1) - spheres[:, 3]
-            near = np.flatnonzero(d < reach)
-        else:
-            near = np.zeros(0, int)
-        return ([obstacles[i] for i in keep], [names[i] for i in keep], spheres[near],
-                [sphere_names[i] for i in near])
 
     def _resolve_target(self, name: str, grasper: Actor) -> str:
         """The object name a command refers to (an object, ``actor.part`` or ``actor``)."""

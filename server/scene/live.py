@@ -12,10 +12,12 @@ obstacle, and the blocked fingers' refinements through a second one.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
+from server import live_kernel
 from server.primitive_kernel import primitive_spec
 from server.primitive_kernel import query as primitive_query
 from server.model import FINGER_NAMES, HAND_DOFS, PREFIX, ActorModel
@@ -57,6 +59,58 @@ def side_sensor_index(model: ActorModel, side: str) -> np.ndarray:
     idx = model.side_sensors(side)
     idx.flags.writeable = False
     return idx
+
+
+@dataclass(frozen=True, eq=False)
+class _GroupTables:
+    """``finger_groups`` as the flat arrays :func:`server.live_kernel.block_groups` takes."""
+
+    dofs: np.ndarray
+    dofs_ptr: np.ndarray
+    own: np.ndarray
+    own_ptr: np.ndarray
+    chain: np.ndarray  # per group, the subtree joints carrying its sensors (parents first)
+    chain_ptr: np.ndarray
+
+
+def _csr(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    ptr = np.zeros(len(parts) + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum([len(p) for p in parts])
+    flat = np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+    return flat, ptr
+
+
+@lru_cache(maxsize=64)
+def group_tables(model: ActorModel, side: str) -> _GroupTables:
+    hk = hand_kinematics(model, side)
+    groups = finger_groups(model, side)
+    chains = []
+    for _, own in groups:
+        needed: set[int] = set()
+        for j in hk.sensor_joint[own]:
+            j = int(j)
+            while j >= 0 and j not in needed:
+                needed.add(j)
+                j = int(hk.parent[j])
+        chains.append(np.array(sorted(needed), dtype=np.int64))
+    dofs, dofs_ptr = _csr([d for d, _ in groups])
+    own, own_ptr = _csr([o for _, o in groups])
+    chain, chain_ptr = _csr(chains)
+    return _GroupTables(dofs, dofs_ptr, own, own_ptr, chain, chain_ptr)
+
+
+def primitive_arrays(obstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(kinds (k,), params (k, 4), poses (k, 4, 4)) of the obstacles for the compiled
+    kernels, or None when one of them is not a primitive (a mesh, a composite)."""
+    kinds = np.empty(len(obstacles), dtype=np.int64)
+    params = np.empty((len(obstacles), 4))
+    poses = np.empty((len(obstacles), 4, 4))
+    for i, o in enumerate(obstacles):
+        spec = primitive_spec(o)
+        if spec is None:
+            return None
+        kinds[i], params[i], poses[i] = spec
+    return kinds, params, poses
 
 
 def _distance(obj, points: np.ndarray) -> np.ndarray:
@@ -114,6 +168,26 @@ def blocked_fingers(a: Actor, side: str, q_goal: np.ndarray, obstacles, spheres:
     q0 = a.q.copy()
     q = q0.copy()
     same = np.abs(q0 - q_goal) <= 1e-8 + 1e-5 * np.abs(q_goal)  # np.allclose, per DOF
+    prims = primitive_arrays(obstacles)
+    if prims is not None:  # the compiled search (server/live_kernel.py): same answers
+        groups = finger_groups(a.model, side)
+        t = group_tables(a.model, side)
+        moving = np.array([not same[dofs].all() for dofs, _ in groups])
+        best = live_kernel.block_groups(
+            hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint, hk.sensor_offset, hk.sensor_radius,
+            np.ascontiguousarray(wrist_R), np.ascontiguousarray(wrist_p), q0, np.ascontiguousarray(q_goal, float),
+            t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr, moving, *prims,
+            np.ascontiguousarray(spheres, float).reshape(-1, 4), BLOCK_TOLERANCE, _FRACTIONS)
+        for (dofs, _), go, f in zip(groups, moving, best):
+            if not go:
+                continue
+            if f == 1.0:
+                q[dofs] = q_goal[dofs]
+            elif f > 0.0:
+                q[dofs] = q0[dofs] + f * (q_goal[dofs] - q0[dofs])
+        a.q = q
+        a.refresh()
+        return
     groups = [(dofs, own) for dofs, own in finger_groups(a.model, side) if not same[dofs].all()]
     if groups:
         first = _free(hk, q0, q_goal, wrist_R, wrist_p, [(d, o, _FRACTIONS) for d, o in groups], obstacles, spheres)
@@ -142,6 +216,11 @@ def touching(a: Actor, side: str, obstacles, spheres: np.ndarray) -> np.ndarray:
     idx = side_sensor_index(a.model, side)
     idx = idx[a.contact_mask[idx]]
     s = a.spheres[idx]
+    prims = primitive_arrays(obstacles)
+    if prims is not None:
+        gap = live_kernel.sensor_gaps(np.ascontiguousarray(s[:, :3]), np.ascontiguousarray(s[:, 3]), *prims,
+                                      np.ascontiguousarray(spheres, float).reshape(-1, 4))
+        return idx[gap <= TOUCH_DISTANCE]
     gap = np.full(len(idx), np.inf)
     for o in obstacles:
         gap = np.minimum(gap, _distance(o, s[:, :3]) - s[:, 3])

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from server.fk_kernel import forward_kinematics_one
-from server.kinematics import forward_kinematics
+from server.fk_kernel import actor_state, forward_kinematics_one
+from server.kinematics import forward_kinematics, sensor_spheres, volume_poses
 from server.model import ModelError, build_model
 from server.spatial import rpy_to_matrix
 
@@ -28,6 +28,24 @@ def test_equals_numpy_fk(seed):
     np.testing.assert_allclose(got.positions, batch.positions[0], rtol=0, atol=1e-12)
     single = forward_kinematics(m, q, base)  # dispatches to the kernel
     np.testing.assert_array_equal(single.positions, got.positions)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_actor_state_equals_fk_spheres_and_volume_poses(seed):
+    rng = np.random.default_rng(10 + seed)
+    m = build_model()
+    lo, hi = m.dof_limits[:, 0], m.dof_limits[:, 1]
+    q = lo + rng.uniform(0, 1, m.n_dofs) * (hi - lo)
+    base = np.eye(4)
+    base[:3, :3] = rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3))
+    base[:3, 3] = rng.uniform(-2, 2, 3)
+    batch = forward_kinematics(m, q[None], base[None])
+    frames, spheres, vols = actor_state(m, q, base)
+    np.testing.assert_allclose(frames.positions, batch.positions[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(spheres, sensor_spheres(m, batch)[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(vols, volume_poses(m, batch, base[None])[0], rtol=0, atol=1e-12)
+    with pytest.raises(ModelError):
+        actor_state(m, np.full(m.n_dofs, np.inf), base)
 
 
 def test_bad_posture_is_a_model_error():

@@ -139,3 +139,38 @@ def test_bad_initial_posture_raises(ik):
         ik.solve(np.eye(4), np.zeros(5))
     with pytest.raises(IKError):
         ArmIK(ik.model, "right", orientation_weight=2.0)
+
+
+def test_track_follows_a_moving_target_without_restarts(model, ik):
+    """A glove's path: each frame warm-starts from the last; every frame converges, and
+    the arm moves a little per frame (no jump to another configuration)."""
+    q = model.natural_posture()
+    start = hand_center_pose(model, q, "right")
+    arm = arm_chain(model, "right").dofs
+    for k in range(40):
+        target = start.copy()
+        target[:3, 3] += [0.004 * k, 0.002 * k, -0.001 * k]  # 16 cm over 40 frames
+        r = ik.track(target, q)
+        assert r.success, (k, r.reason, r.position_error)
+        check(model, r, target)
+        assert np.abs(r.posture[arm] - q[arm]).max() < 10.0  # degrees per frame
+        q = r.posture
+
+
+def test_track_of_an_unreachable_target_is_one_try(model, ik):
+    q = model.natural_posture()
+    far = pose_from([1.5, -0.2, 1.0])
+    tracked = ik.track(far, q)
+    solved = ik.solve(far, q)
+    assert not tracked.success and not solved.success
+    assert tracked.iterations <= ik.max_iterations  # one try; solve tried all restarts
+    assert solved.iterations > ik.max_iterations
+    assert model.within_limits(tracked.posture)
+
+
+@pytest.mark.parametrize("bad", [np.full((4, 4), np.nan), np.zeros((3, 3)), np.diag([2.0, 1, 1, 1])])
+def test_track_rejects_bad_targets(model, ik, bad):
+    with pytest.raises(IKError):
+        ik.track(bad, model.natural_posture())
+    with pytest.raises(IKError):
+        ik.track(np.eye(4), np.zeros(3))

@@ -100,3 +100,55 @@ def test_finger_groups_cover_the_hand_dofs_and_sensors_once():
     own = np.concatenate([o for _, o in groups])
     assert len(set(dofs.tolist())) == len(dofs)
     assert sorted(own.tolist()) == list(range(len(hand_kinematics(m, "right").sensors)))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_mesh_obstacles_take_the_numpy_path_with_the_same_answers(seed):
+    """A mesh is not a primitive: the compiled kernel is skipped, the numpy search runs."""
+    import trimesh
+
+    rng = np.random.default_rng(100 + seed)
+    s = Scene(quality=False)
+    s.apply(parse_command("add_actor", {"name": "alice"}))
+    a = s.actors["alice"]
+    hc = a.hand_center("right")
+    centre = hc[:3, 3] + hc[:3, 2] * rng.uniform(0.02, 0.07) + hc[:3, 0] * rng.uniform(-0.02, 0.06)
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
+    s.apply(parse_command("add_object", {"name": "thing", "shape": "mesh",
+                                         "params": {"vertices": ball.vertices.tolist(),
+                                                    "faces": ball.faces.tolist()},
+                                         "position": centre.tolist()}))
+    obstacles = [s.get_object("thing")]
+    assert live.primitive_arrays(obstacles) is None
+    dofs = a.model.hand_dofs("right")
+    lo, hi = a.model.dof_limits[dofs, 0], a.model.dof_limits[dofs, 1]
+    q_goal = a.q.copy()
+    q_goal[dofs] = lo + rng.uniform(0.0, 1.0, len(dofs)) * (hi - lo)
+    q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
+    expected = reference_blocked_fingers(a, "right", q_goal, obstacles, np.zeros((0, 4)))
+    live.blocked_fingers(a, "right", q_goal, obstacles, np.zeros((0, 4)))
+    np.testing.assert_array_equal(a.q, expected)
+    assert not np.array_equal(expected, q_goal), "the mesh should block some finger"
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_touching_equals_the_numpy_gaps(seed):
+    rng = np.random.default_rng(200 + seed)
+    s = Scene(quality=False)
+    s.apply(parse_command("add_actor", {"name": "alice"}))
+    a = s.actors["alice"]
+    hc = a.hand_center("right")
+    centre = hc[:3, 3] + hc[:3, 2] * rng.uniform(0.0, 0.03)
+    s.apply(parse_command("add_object", {"name": "thing", "shape": "sphere", "params": {"radius": 0.03},
+                                         "position": centre.tolist()}))
+    obstacles = [s.get_object("thing")]
+    spheres = rng.uniform(-0.05, 0.05, (4, 4)) + np.append(centre, 0.03)
+    idx = live.side_sensor_index(a.model, "right")
+    idx = idx[a.contact_mask[idx]]
+    sp = a.spheres[idx]
+    gap = np.minimum(obstacles[0].query(sp[:, :3]).distance - sp[:, 3],
+                     (np.linalg.norm(sp[:, None, :3] - spheres[None, :, :3], axis=-1)
+                      - sp[:, None, 3] - spheres[None, :, 3]).min(axis=1))
+    expected = idx[gap <= live.TOUCH_DISTANCE]
+    got = live.touching(a, "right", obstacles, spheres)
+    np.testing.assert_array_equal(got, expected)

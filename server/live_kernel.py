@@ -1,0 +1,174 @@
+"""Compiled finger blocking of a live (glove-driven) hand, for primitive obstacles.
+
+``server.scene.live.blocked_fingers`` moves each finger toward the glove's flexion only
+as far as its sensors stay out of everything: 9 fractions of the move, then 9 between
+the last free and the first blocked one. In numpy that costs ~0.1–0.25 ms a frame
+(dispatch over a few hundred points); this kernel does the same search per finger with
+only that finger's joint chain recomputed per trial, stopping at the first blocked
+fraction, in ~10 µs. Same formulas as ``hand_kernel.sensor_centres`` (Rodrigues per
+joint), ``primitive_kernel.query`` (world → local, then the shape's local distance) and
+the numpy sphere–sphere gap, in the same order, so the postures equal the numpy path's
+exactly (tests/server/test_scene_live.py checks against the finger-by-finger
+reference). Obstacles that are not primitives (meshes, composites) keep the numpy path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from server.primitive_kernel import _local
+
+DEG = np.pi / 180.0
+
+
+@njit(cache=True)
+def _group_centres(parent, offsets, axes, dof, sensor_joint, sensor_offset, wrist_R, wrist_p,
+                   q_deg, chain, own, R, P, out):
+    """Centres (len(own), 3) of the sensors ``own`` for posture ``q_deg`` (n,) degrees,
+    computing only the subtree joints in ``chain`` (ascending: parents first)."""
+    for c in range(chain.shape[0]):
+        j = chain[c]
+        pj = parent[j]
+        if pj < 0:
+            PR = wrist_R
+            PP = wrist_p
+        else:
+            PR = R[pj]
+            PP = P[pj]
+        for r in range(3):
+            P[j, r] = PP[r] + PR[r, 0] * offsets[j, 0] + PR[r, 1] * offsets[j, 1] + PR[r, 2] * offsets[j, 2]
+        if dof[j] >= 0:
+            x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
+            t = q_deg[dof[j]] * DEG
+            co, s = np.cos(t), np.sin(t)
+            C = 1.0 - co
+            L00, L01, L02 = co + x * x * C, x * y * C - z * s, x * z * C + y * s
+            L10, L11, L12 = y * x * C + z * s, co + y * y * C, y * z * C - x * s
+            L20, L21, L22 = z * x * C - y * s, z * y * C + x * s, co + z * z * C
+            for r in range(3):
+                a0, a1, a2 = PR[r, 0], PR[r, 1], PR[r, 2]
+                R[j, r, 0] = a0 * L00 + a1 * L10 + a2 * L20
+                R[j, r, 1] = a0 * L01 + a1 * L11 + a2 * L21
+                R[j, r, 2] = a0 * L02 + a1 * L12 + a2 * L22
+        else:
+            for r in range(3):
+                for k in range(3):
+                    R[j, r, k] = PR[r, k]
+    for i in range(own.shape[0]):
+        s_i = own[i]
+        sj = sensor_joint[s_i]
+        if sj < 0:
+            SR = wrist_R
+            SP = wrist_p
+        else:
+            SR = R[sj]
+            SP = P[sj]
+        for r in range(3):
+            out[i, r] = SP[r] + SR[r, 0] * sensor_offset[s_i, 0] + SR[r, 1] * sensor_offset[s_i, 1] \
+                + SR[r, 2] * sensor_offset[s_i, 2]
+
+
+@njit(cache=True)
+def _clear(centres, radius, own, kinds, params, poses, spheres, tol, res):
+    """True when every sensor of ``own`` (centres (len(own), 3)) keeps at least -tol of
+    gap to every primitive obstacle and static sphere."""
+    for i in range(own.shape[0]):
+        r_i = radius[own[i]]
+        wx, wy, wz = centres[i, 0], centres[i, 1], centres[i, 2]
+        for k in range(kinds.shape[0]):
+            pose = poses[k]
+            px, py, pz = wx - pose[0, 3], wy - pose[1, 3], wz - pose[2, 3]
+            x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
+            y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
+            z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
+            _local(kinds[k], params[k], x, y, z, res)
+            if not res[0] - r_i >= -tol:
+                return False
+        for k in range(spheres.shape[0]):
+            dx, dy, dz = wx - spheres[k, 0], wy - spheres[k, 1], wz - spheres[k, 2]
+            if not np.sqrt(dx * dx + dy * dy + dz * dz) - r_i - spheres[k, 3] >= -tol:
+                return False
+    return True
+
+
+@njit(cache=True)
+def block_groups(parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor_radius, wrist_R, wrist_p,
+                 q0, q_goal, g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr, moving,
+                 kinds, params, poses, spheres, tol, fractions):
+    """Per group (a finger, the thumb, the palm), how far its move from ``q0`` toward
+    ``q_goal`` (n,) degrees stays free: (G,) fractions, 1 = the whole move, 0 = none
+    (already inside at the start). Groups with ``moving[g]`` False get 0 and are left
+    alone by the caller. Groups are CSR lists: DOF indices, own sensor indices (into
+    the hand's sensors) and the subtree joints that carry them.
+
+    The search is the numpy path's: the first blocked one of ``fractions``, then
+    ``fractions`` again between the last free and the first blocked one, keeping the
+    last free; a sub-search with nothing free keeps the lower bound."""
+    G = moving.shape[0]
+    best = np.zeros(G)
+    h = parent.shape[0]
+    R = np.empty((h, 3, 3))
+    P = np.empty((h, 3))
+    trial = q0.copy()
+    res = np.empty(7)
+    nf = fractions.shape[0]
+    for g in range(G):
+        if not moving[g]:
+            continue
+        dofs = g_dofs[g_dofs_ptr[g]:g_dofs_ptr[g + 1]]
+        own = g_own[g_own_ptr[g]:g_own_ptr[g + 1]]
+        chain = g_chain[g_chain_ptr[g]:g_chain_ptr[g + 1]]
+        centres = np.empty((own.shape[0], 3))
+        first_blocked = -1
+        for k in range(nf):
+            f = fractions[k]
+            for d in dofs:
+                trial[d] = q0[d] + f * (q_goal[d] - q0[d])
+            _group_centres(parent, offsets, axes, dof, sensor_joint, sensor_offset, wrist_R, wrist_p,
+                           trial, chain, own, R, P, centres)
+            if not _clear(centres, sensor_radius, own, kinds, params, poses, spheres, tol, res):
+                first_blocked = k
+                break
+        if first_blocked < 0:
+            best[g] = 1.0
+        elif first_blocked > 0:
+            lo, hi = fractions[first_blocked - 1], fractions[first_blocked]
+            chosen = lo
+            for k in range(nf):
+                f = lo + (hi - lo) * fractions[k]
+                for d in dofs:
+                    trial[d] = q0[d] + f * (q_goal[d] - q0[d])
+                _group_centres(parent, offsets, axes, dof, sensor_joint, sensor_offset, wrist_R, wrist_p,
+                               trial, chain, own, R, P, centres)
+                if _clear(centres, sensor_radius, own, kinds, params, poses, spheres, tol, res):
+                    chosen = f
+            best[g] = chosen
+        for d in dofs:  # the next group starts from q0 again
+            trial[d] = q0[d]
+    return best
+
+
+@njit(cache=True)
+def sensor_gaps(centres, radii, kinds, params, poses, spheres):
+    """(k,) smallest gap (metres) of each sphere (centres (k, 3), radii (k,)) to any
+    primitive obstacle or static sphere; +inf when there is none."""
+    n = centres.shape[0]
+    out = np.full(n, np.inf)
+    res = np.empty(7)
+    for i in range(n):
+        wx, wy, wz = centres[i, 0], centres[i, 1], centres[i, 2]
+        g = np.inf
+        for k in range(kinds.shape[0]):
+            pose = poses[k]
+            px, py, pz = wx - pose[0, 3], wy - pose[1, 3], wz - pose[2, 3]
+            x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
+            y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
+            z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
+            _local(kinds[k], params[k], x, y, z, res)
+            g = min(g, res[0] - radii[i])
+        for k in range(spheres.shape[0]):
+            dx, dy, dz = wx - spheres[k, 0], wy - spheres[k, 1], wz - spheres[k, 2]
+            g = min(g, np.sqrt(dx * dx + dy * dy + dz * dz) - radii[i] - spheres[k, 3])
+        out[i] = g
+    return out
