@@ -33,6 +33,30 @@ class GloveMappingError(ServerError):
     """A glove frame that cannot drive a hand (wrong length, non-finite values)."""
 
 
+#: The hand DOFs the 10 flexion values drive, in the order of :meth:`GloveMapping.flexion`.
+DRIVEN_DOFS = tuple(f"{finger}_fl{k}" for finger in FINGER_ORDER for k in (1, 2, 3))
+
+
+def _flexed_end(dof: str) -> float:
+    return float(LIMITS_DEG[dof][0])  # negative = flexion
+
+
+_FL1_END = np.array([_flexed_end(f"{f}_fl1") for f in FINGER_ORDER])
+_FL2_END = np.array([_flexed_end(f"{f}_fl2") for f in FINGER_ORDER])
+_FL3_END = np.array([_flexed_end(f"{f}_fl3") for f in FINGER_ORDER])
+
+
+@dataclass(frozen=True)
+class GloveDrive:
+    """What one glove frame asks of its hand: ``target`` (4, 4) world pose of the
+    hand-center, ``flexion`` degrees per driven DOF (no side prefix), ``openness`` 0
+    (fist) … 1 (flat hand)."""
+
+    target: np.ndarray
+    flexion: dict[str, float]
+    openness: float
+
+
 @dataclass(frozen=True)
 class GloveMapping:
     """How one glove drives one hand; ``fl3_per_fl2`` and ``palm_offset`` configurable."""
@@ -40,43 +64,44 @@ class GloveMapping:
     fl3_per_fl2: float = FL3_PER_FL2
     palm_offset: np.ndarray = field(default_factory=lambda: np.eye(4))
 
+    def drive(self, values, base: np.ndarray) -> GloveDrive:
+        """The whole mapping of one frame (values checked once): the service's call."""
+        v = _check(values)
+        return GloveDrive(self._target(v, base), self._flexion(v), self._openness(v))
+
     def hand_target(self, values, base: np.ndarray) -> np.ndarray:
         """(4, 4) world pose of the hand-center target from the palm values."""
-        v = _check(values)
+        return self._target(_check(values), base)
+
+    def flexion(self, values) -> dict[str, float]:
+        """Finger DOF degrees (no side prefix) from the 10 flexion values (0–90 each)."""
+        return self._flexion(_check(values))
+
+    def openness(self, values) -> float:
+        """0 (fist) … 1 (flat hand): the mean of the 10 flexion values, reversed."""
+        return self._openness(_check(values))
+
+    def _target(self, v: np.ndarray, base: np.ndarray) -> np.ndarray:
         palm = np.eye(4)
         palm[:3, :3] = rpy_to_matrix(v[15], v[14], v[13])  # roll, elevation (pitch), azimuth (yaw)
         palm[:3, 3] = v[10:13]
         return np.asarray(base, float) @ palm @ self.palm_offset
 
-    def flexion(self, values) -> dict[str, float]:
-        """Finger DOF degrees (no side prefix) from the 10 flexion values (0–90 each)."""
-        v = _check(values)
-        out: dict[str, float] = {}
-        for k, finger in enumerate(FINGER_ORDER):
-            s1, s2 = (min(90.0, max(0.0, float(x))) / 90.0 for x in v[2 * k:2 * k + 2])
-            fl1 = s1 * _flexed_end(f"{finger}_fl1")
-            fl2 = s2 * _flexed_end(f"{finger}_fl2")
-            lo3 = _flexed_end(f"{finger}_fl3")
-            out[f"{finger}_fl1"] = fl1
-            out[f"{finger}_fl2"] = fl2
-            out[f"{finger}_fl3"] = max(lo3, min(0.0, self.fl3_per_fl2 * fl2))
-        return out
+    def _flexion(self, v: np.ndarray) -> dict[str, float]:
+        s = np.clip(v[:10], 0.0, 90.0).reshape(5, 2) / 90.0
+        fl1 = s[:, 0] * _FL1_END
+        fl2 = s[:, 1] * _FL2_END
+        fl3 = np.maximum(_FL3_END, np.minimum(0.0, self.fl3_per_fl2 * fl2))
+        return dict(zip(DRIVEN_DOFS, np.stack([fl1, fl2, fl3], axis=1).ravel().tolist()))
 
-    def openness(self, values) -> float:
-        """0 (fist) … 1 (flat hand): the mean of the 10 flexion values, reversed."""
-        v = _check(values)
+    def _openness(self, v: np.ndarray) -> float:
         return 1.0 - float(np.clip(v[:10], 0.0, 90.0).mean()) / 90.0
-
-
-def _flexed_end(dof: str) -> float:
-    return float(LIMITS_DEG[dof][0])  # negative = flexion
 
 
 def _check(values) -> np.ndarray:
     v = np.asarray(values, float)
     if v.shape != (16,):
         raise GloveMappingError(f"a glove frame has 16 values, got shape {v.shape}")
-    if not np.all(np.isfinite(v)):
+    if not np.isfinite(v).all():
         raise GloveMappingError("glove frame has non-finite values")
     return v
-

@@ -16,7 +16,6 @@ socket drops for it past its high-water mark.
 from __future__ import annotations
 
 import collections
-import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -39,6 +38,8 @@ log = logging.getLogger(__name__)
 
 STALE_AFTER_S = 0.5
 MODEL_EVERY_S = 1.0
+#: An actor that does not move still gets a posture this often (for viewers that join).
+POSTURE_EVERY_S = 1.0
 SCENE_EVERY_S = 1.0
 #: For this long after start, model/ and scene go out every REJOIN_EVERY_S instead: viewers
 #: that stayed connected through a restart (ZeroMQ reconnects them within ~0.1-0.2 s)
@@ -160,6 +161,7 @@ class MotionServer:
         self._limit = _RateLimitedLog()
         self._last_model: dict[str, float] = {}
         self._last_scene = -1e9
+        self._last_posture: dict[str, tuple[tuple, float]] = {}  # actor -> (posture key, monotonic time sent)
         self._events: list[protocol.Event] = []
         self._stopping = False
         self.started = time.monotonic()
@@ -257,8 +259,17 @@ class MotionServer:
         if self.scene.take_changed() or now - self._last_scene >= scene_every:
             self._send(self.scene.scene_message(t_ns))
             self._last_scene = now
-        for posture in self.scene.posture_messages(t_ns):
-            self._send(posture)
+        for name in self.scene.actor_names():
+            # an actor that did not change since its last posture (a glove frame may
+            # have sent it already) is not sent again, except once a second for viewers
+            # that joined since
+            key = self.scene.posture_key(name)
+            last = self._last_posture.get(name)
+            if last is None or last[0] != key or now - last[1] >= POSTURE_EVERY_S:
+                self._send(self.scene.posture_message(name, t_ns))
+                self._last_posture[name] = (key, now)
+        for gone in set(self._last_posture) - set(self.scene.actor_names()):
+            del self._last_posture[gone]
 
     def _event(self, event: protocol.Event) -> None:
         """A service event (gloves, timeline errors), published with the scene's."""
@@ -330,24 +341,25 @@ class MotionServer:
             return
         actor, side = g.attached
         try:
-            base = self.scene.actors[actor].base
-            target = g.mapping.hand_target(msg.values, base)
-            flexion = g.mapping.flexion(msg.values)
-            self.scene.drive_hand(actor, side, target, flexion)
-            self._live_hold(actor, side, g.mapping.openness(msg.values))
+            drive = g.mapping.drive(msg.values, self.scene.actors[actor].base)
+            self.scene.drive_hand(actor, side, drive.target, drive.flexion)
+            self._live_hold(actor, side, drive.openness)
         except (SceneError, GloveMappingError, KeyError) as exc:
             self.drops["glove_drive_error"] += 1
             self._limit.warn("drive", "glove %s cannot drive %s/%s: %s", msg.glove, actor, side, exc)
             return
-        posture = self.scene.posture_message(actor, time.time_ns())
-        posture = dataclasses.replace(posture, source=protocol.SourceFrame(msg.glove, msg.seq, msg.t_capture_ns))
-        self._send(posture)
-        self._keep_snapshot()  # a live hold taken or let go is on disk before its event goes out
-        for event in self.scene.drain_events():
-            self._send(event)
-        if self.scene.take_changed():
-            self._send(self.scene.scene_message(time.time_ns()))
+        self._send(self.scene.posture_message(actor, time.time_ns(),
+                                              protocol.SourceFrame(msg.glove, msg.seq, msg.t_capture_ns)))
+        self._last_posture[actor] = (self.scene.posture_key(actor), now)
         self.latency_ns.append(time.time_ns() - msg.t_capture_ns)
+        events = self.scene.drain_events()
+        if events:  # a live hold taken or let go: on disk before its event goes out
+            self._keep_snapshot()
+            for event in events:
+                self._send(event)
+            self._send(self.scene.scene_message(time.time_ns()))  # new holders now, not at the next tick
+            self.scene.take_changed()
+        # a held object that only moved goes out with the next tick's scene message
 
     def _live_hold(self, actor: str, side: str, openness: float) -> None:
         """A live hand whose contacts hold an object grasps it; opening releases it."""

@@ -322,12 +322,21 @@ class Scene:
         return protocol.Model(actor, m.dof_names, m.dof_limits, m.joint_names, tuple(int(p) for p in m.joint_parent),
                               m.sensor_names, tuple(int(j) for j in m.sensor_joint), m.height, a.base)
 
-    def posture_message(self, actor: str, t_ns: int | None = None) -> protocol.Posture:
-        """The actor's posture now; each call takes the actor's next ``seq``."""
+    def posture_message(self, actor: str, t_ns: int | None = None,
+                        source: protocol.SourceFrame | None = None) -> protocol.Posture:
+        """The actor's posture now; each call takes the actor's next ``seq``. ``source``:
+        the glove frame that drove it, if any."""
         a = self._actor(actor)
         a.seq += 1
         return protocol.Posture(actor, a.seq, self.t_ns() if t_ns is None else t_ns, a.q, a.frames.positions,
-                                a.spheres, a.active_flags(), {s: h.state() for s, h in a.hands.items()})
+                                a.spheres, a.active_flags(), {s: h.state() for s, h in a.hands.items()}, source)
+
+    def posture_key(self, actor: str) -> tuple:
+        """Changes whenever what :meth:`posture_message` would say changes (apart from
+        seq and time): the posture version and each hand's state and contacts."""
+        a = self._actor(actor)
+        return (a.version,) + tuple((h.phase, h.object, h.strategy, None if h.active is None else np.asarray(h.active).tobytes())
+                                    for h in a.hands.values())
 
     def posture_messages(self, t_ns: int | None = None) -> list[protocol.Posture]:
         return [self.posture_message(name, t_ns) for name in self.actors]
