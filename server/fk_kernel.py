@@ -12,6 +12,7 @@ tests/server/test_fk_kernel.py.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -63,15 +64,20 @@ def _frames(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, ba
 @lru_cache(maxsize=64)
 def _state_tables(model: ActorModel):
     """Sensor and body-volume carriers of a model, for :func:`actor_state`."""
+    from server.objects import make_object
+
     vol_joint = np.array([v.joint for v in model.volumes], dtype=np.int64)
     vol_local = np.ascontiguousarray(np.array([v.local_pose for v in model.volumes], dtype=np.float64).reshape(-1, 4, 4))
+    shapes = [make_object(v.shape, v.params) for v in model.volumes]  # at the identity pose
+    vol_centre = np.array([o.center for o in shapes], dtype=np.float64).reshape(-1, 3)
+    vol_radius = np.array([o.bounding_radius for o in shapes], dtype=np.float64)
     return (np.asarray(model.sensor_joint, dtype=np.int64), np.ascontiguousarray(model.sensor_offset, dtype=np.float64),
-            np.ascontiguousarray(model.sensor_radius, dtype=np.float64), vol_joint, vol_local)
+            np.ascontiguousarray(model.sensor_radius, dtype=np.float64), vol_joint, vol_local, vol_centre, vol_radius)
 
 
 @njit(cache=True)
 def _state(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, base_p,
-           sensor_joint, sensor_offset, sensor_radius, vol_joint, vol_local):
+           sensor_joint, sensor_offset, sensor_radius, vol_joint, vol_local, vol_centre, vol_radius):
     rot, pos = _frames(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, base_p)
     m = sensor_joint.shape[0]
     spheres = np.empty((m, 4))
@@ -93,20 +99,57 @@ def _state(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, bas
                     + CR[r, 2] * vol_local[v, 2, k]
             vols[v, r, 3] += CP[r]
         vols[v, 3, 3] = 1.0
-    return rot, pos, spheres, vols
+    # the volumes' bounding spheres, and one sphere around everything (the actor's bound)
+    vsph = np.empty((V, 4))
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for v in range(V):
+        for r in range(3):
+            vsph[v, r] = vols[v, r, 0] * vol_centre[v, 0] + vols[v, r, 1] * vol_centre[v, 1] \
+                + vols[v, r, 2] * vol_centre[v, 2] + vols[v, r, 3]
+            lo[r] = min(lo[r], vsph[v, r])
+            hi[r] = max(hi[r], vsph[v, r])
+        vsph[v, 3] = vol_radius[v]
+    for i in range(m):
+        for r in range(3):
+            lo[r] = min(lo[r], spheres[i, r])
+            hi[r] = max(hi[r], spheres[i, r])
+    bound = np.zeros(4)
+    for r in range(3):
+        bound[r] = 0.5 * (lo[r] + hi[r])
+    for v in range(V):
+        d = np.sqrt((vsph[v, 0] - bound[0]) ** 2 + (vsph[v, 1] - bound[1]) ** 2 + (vsph[v, 2] - bound[2]) ** 2)
+        bound[3] = max(bound[3], d + vsph[v, 3])
+    for i in range(m):
+        d = np.sqrt((spheres[i, 0] - bound[0]) ** 2 + (spheres[i, 1] - bound[1]) ** 2
+                    + (spheres[i, 2] - bound[2]) ** 2)
+        bound[3] = max(bound[3], d + spheres[i, 3])
+    return rot, pos, spheres, vols, vsph, bound
 
 
-def actor_state(model: ActorModel, q_deg: np.ndarray, base: np.ndarray) -> tuple[Frames, np.ndarray, np.ndarray]:
-    """One posture's frames, sensor spheres (m, 4) and body-volume poses (V, 4, 4), in
-    one compiled call: what ``Actor.refresh`` needs, equal to
+class ActorState(NamedTuple):
+    """One posture of an actor, world frame: ``frames``; ``spheres`` (m, 4) sensor
+    centres and radii; ``volume_poses`` (V, 4, 4); ``volume_spheres`` (V, 4) the body
+    volumes' bounding spheres; ``bound`` (4,) a sphere (centre, radius) enclosing every
+    sensor and volume sphere, about the centre of their bounding box."""
+
+    frames: Frames
+    spheres: np.ndarray
+    volume_poses: np.ndarray
+    volume_spheres: np.ndarray
+    bound: np.ndarray
+
+
+def actor_state(model: ActorModel, q_deg: np.ndarray, base: np.ndarray) -> ActorState:
+    """Everything ``Actor.refresh`` needs of one posture in one compiled call: equal to
     ``forward_kinematics`` + ``sensor_spheres`` + ``volume_poses`` within 1e-12."""
     q = np.asarray(q_deg, dtype=np.float64)
     if q.shape != (model.n_dofs,) or not np.all(np.isfinite(q)):
         raise ModelError(f"posture must be {model.n_dofs} finite values, got shape {q.shape}")
     B = np.asarray(base, dtype=np.float64)
-    rot, pos, spheres, vols = _state(*_tables(model), np.radians(q), np.ascontiguousarray(B[:3, :3]),
-                                     np.ascontiguousarray(B[:3, 3]), *_state_tables(model))
-    return Frames(rot, pos), spheres, vols
+    rot, pos, spheres, vols, vsph, bound = _state(*_tables(model), np.radians(q), np.ascontiguousarray(B[:3, :3]),
+                                                  np.ascontiguousarray(B[:3, 3]), *_state_tables(model))
+    return ActorState(Frames(rot, pos), spheres, vols, vsph, bound)
 
 
 def forward_kinematics_one(model: ActorModel, q_deg: np.ndarray, base: np.ndarray | None = None) -> Frames:

@@ -17,6 +17,7 @@ Pure: the service calls it for every frame of an attached glove.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,9 +42,9 @@ def _flexed_end(dof: str) -> float:
     return float(LIMITS_DEG[dof][0])  # negative = flexion
 
 
-_FL1_END = np.array([_flexed_end(f"{f}_fl1") for f in FINGER_ORDER])
-_FL2_END = np.array([_flexed_end(f"{f}_fl2") for f in FINGER_ORDER])
-_FL3_END = np.array([_flexed_end(f"{f}_fl3") for f in FINGER_ORDER])
+_FL1_END = tuple(_flexed_end(f"{f}_fl1") for f in FINGER_ORDER)
+_FL2_END = tuple(_flexed_end(f"{f}_fl2") for f in FINGER_ORDER)
+_FL3_END = tuple(_flexed_end(f"{f}_fl3") for f in FINGER_ORDER)
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,7 @@ class GloveMapping:
     """How one glove drives one hand; ``fl3_per_fl2`` and ``palm_offset`` configurable."""
 
     fl3_per_fl2: float = FL3_PER_FL2
-    palm_offset: np.ndarray = field(default_factory=lambda: np.eye(4))
+    palm_offset: np.ndarray = field(default_factory=lambda: _IDENTITY)
 
     def drive(self, values, base: np.ndarray) -> GloveDrive:
         """The whole mapping of one frame (values checked once): the service's call."""
@@ -81,27 +82,44 @@ class GloveMapping:
         """0 (fist) … 1 (flat hand): the mean of the 10 flexion values, reversed."""
         return self._openness(_check(values))
 
-    def _target(self, v: np.ndarray, base: np.ndarray) -> np.ndarray:
+    # The three below run for every glove frame: plain Python floats on 16 values cost a
+    # few microseconds where numpy's per-call overhead costs tens.
+
+    def _target(self, v: list[float], base: np.ndarray) -> np.ndarray:
         palm = np.eye(4)
         palm[:3, :3] = rpy_to_matrix(v[15], v[14], v[13])  # roll, elevation (pitch), azimuth (yaw)
         palm[:3, 3] = v[10:13]
-        return np.asarray(base, float) @ palm @ self.palm_offset
+        target = np.asarray(base, float) @ palm
+        return target if self._identity_offset else target @ self.palm_offset
 
-    def _flexion(self, v: np.ndarray) -> dict[str, float]:
-        s = np.clip(v[:10], 0.0, 90.0).reshape(5, 2) / 90.0
-        fl1 = s[:, 0] * _FL1_END
-        fl2 = s[:, 1] * _FL2_END
-        fl3 = np.maximum(_FL3_END, np.minimum(0.0, self.fl3_per_fl2 * fl2))
-        return dict(zip(DRIVEN_DOFS, np.stack([fl1, fl2, fl3], axis=1).ravel().tolist()))
+    def _flexion(self, v: list[float]) -> dict[str, float]:
+        out: dict[str, float] = {}
+        ratio = self.fl3_per_fl2
+        for k, (n1, n2, n3) in enumerate(_DRIVEN_BY_FINGER):
+            fl2 = min(90.0, max(0.0, v[2 * k + 1])) / 90.0 * _FL2_END[k]
+            out[n1] = min(90.0, max(0.0, v[2 * k])) / 90.0 * _FL1_END[k]
+            out[n2] = fl2
+            out[n3] = max(_FL3_END[k], min(0.0, ratio * fl2))
+        return out
 
-    def _openness(self, v: np.ndarray) -> float:
-        return 1.0 - float(np.clip(v[:10], 0.0, 90.0).mean()) / 90.0
+    def _openness(self, v: list[float]) -> float:
+        return 1.0 - sum(min(90.0, max(0.0, x)) for x in v[:10]) / 10.0 / 90.0
+
+    @property
+    def _identity_offset(self) -> bool:
+        return self.palm_offset is _IDENTITY or bool(np.array_equal(self.palm_offset, _IDENTITY))
 
 
-def _check(values) -> np.ndarray:
+_IDENTITY = np.eye(4)
+_IDENTITY.flags.writeable = False
+_DRIVEN_BY_FINGER = tuple(tuple(f"{finger}_fl{k}" for k in (1, 2, 3)) for finger in FINGER_ORDER)
+
+
+def _check(values) -> list[float]:
     v = np.asarray(values, float)
     if v.shape != (16,):
         raise GloveMappingError(f"a glove frame has 16 values, got shape {v.shape}")
-    if not np.isfinite(v).all():
+    out = v.tolist()
+    if not math.isfinite(sum(out)):  # a NaN or an Inf anywhere makes the sum non-finite
         raise GloveMappingError("glove frame has non-finite values")
-    return v
+    return out

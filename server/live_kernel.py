@@ -172,3 +172,74 @@ def sensor_gaps(centres, radii, kinds, params, poses, spheres):
             g = min(g, np.sqrt(dx * dx + dy * dy + dz * dz) - radii[i] - spheres[k, 3])
         out[i] = g
     return out
+
+
+@njit(cache=True)
+def _gap(hc, x, y, z):
+    """Distance of a point to the nearest of the hand centres hc (H, 3)."""
+    best = np.inf
+    for h in range(hc.shape[0]):
+        dx, dy, dz = x - hc[h, 0], y - hc[h, 1], z - hc[h, 2]
+        best = min(best, np.sqrt(dx * dx + dy * dy + dz * dz))
+    return best
+
+
+@njit(cache=True)
+def gather_near(hc, own, reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use,
+                act_bounds, vol_use, vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use):
+    """What hands with centres ``hc`` (H, 3) could touch (server/scene/world.py's pack).
+
+    The reach is the hands' own extent now (``own`` (k, 4) their sensor spheres: the
+    farthest sensor surface from its nearest hand centre) plus ``margin``, at most
+    ``reach_cap`` (metres). Kept: objects with ``obj_use`` whose bounding sphere
+    (``obj_bounds`` (K, 4) centre, radius) comes within reach; per actor a whose
+    bounding sphere ``act_bounds[a]`` does, its volumes with ``vol_use[a, v]`` whose
+    bounding sphere does and its sensors with ``sph_use[a, s]`` whose surface does.
+    Returns (kinds, params, poses) of the kept obstacles (objects first, then each
+    actor's volumes), their sources (k, 2) (-1, object row) or (actor, volume), the kept
+    sphere sensors (s, 4) and their sources (s, 2) (actor, sensor)."""
+    extent = 0.0
+    for i in range(own.shape[0]):
+        extent = max(extent, _gap(hc, own[i, 0], own[i, 1], own[i, 2]) + own[i, 3])
+    reach = min(reach_cap, extent + margin)
+    K = obj_kinds.shape[0]
+    A, V = vol_kinds.shape[0], vol_kinds.shape[1]
+    m = spheres.shape[1]
+    o_src = np.empty((K + A * V, 2), np.int64)
+    s_src = np.empty((A * m, 2), np.int64)
+    n_o = 0
+    n_s = 0
+    for i in range(K):
+        if obj_use[i] and _gap(hc, obj_bounds[i, 0], obj_bounds[i, 1], obj_bounds[i, 2]) < reach + obj_bounds[i, 3]:
+            o_src[n_o, 0], o_src[n_o, 1] = -1, i
+            n_o += 1
+    for a in range(A):
+        if not _gap(hc, act_bounds[a, 0], act_bounds[a, 1], act_bounds[a, 2]) < reach + act_bounds[a, 3]:
+            continue
+        for v in range(V):
+            if vol_use[a, v] and _gap(hc, vol_bounds[a, v, 0], vol_bounds[a, v, 1], vol_bounds[a, v, 2]) \
+                    < reach + vol_bounds[a, v, 3]:
+                o_src[n_o, 0], o_src[n_o, 1] = a, v
+                n_o += 1
+        for s in range(m):
+            if sph_use[a, s] and _gap(hc, spheres[a, s, 0], spheres[a, s, 1], spheres[a, s, 2]) \
+                    - spheres[a, s, 3] < reach:
+                s_src[n_s, 0], s_src[n_s, 1] = a, s
+                n_s += 1
+    kinds = np.empty(n_o, np.int64)
+    params = np.empty((n_o, 4))
+    poses = np.empty((n_o, 4, 4))
+    for j in range(n_o):
+        a, i = o_src[j, 0], o_src[j, 1]
+        if a < 0:
+            kinds[j] = obj_kinds[i]
+            params[j] = obj_params[i]
+            poses[j] = obj_poses[i]
+        else:
+            kinds[j] = vol_kinds[a, i]
+            params[j] = vol_params[a, i]
+            poses[j] = vol_poses[a, i]
+    near_spheres = np.empty((n_s, 4))
+    for j in range(n_s):
+        near_spheres[j] = spheres[s_src[j, 0], s_src[j, 1]]
+    return kinds, params, poses, o_src[:n_o].copy(), near_spheres, s_src[:n_s].copy()

@@ -110,32 +110,24 @@ class Actor:
         self._local_radii = np.array([o.bounding_radius for o in self._local_volumes])
         self.version = 0  # +1 at every posture change
         self._posed = np.full(len(model.volumes), -1)  # posture version each volume object was posed at
-        self._bound: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
-        self._bound_version = -1
         self.refresh()
 
     def refresh(self) -> None:
         """Recompute the world frames, sensors and body volume poses from ``q``."""
-        self.frames, self.spheres, self.volume_pose = actor_state(self.model, self.q, self.base)
+        state = actor_state(self.model, self.q, self.base)
+        self.frames, self.spheres, self.volume_pose = state.frames, state.spheres, state.volume_poses
+        self._volume_spheres, self._bound = state.volume_spheres, state.bound
         self.version += 1
 
-    def bound(self) -> tuple[np.ndarray, float]:
-        """(centre (3,) world, radius metres) of a sphere enclosing every sensor sphere
-        and every body volume's bounding sphere: the broad phase that lets another
-        hand skip this whole actor (cached per posture version)."""
-        if self._bound_version != self.version:
-            vc, _ = self.volume_spheres()
-            points = np.concatenate([vc, self.spheres[:, :3]])
-            centre = 0.5 * (points.min(axis=0) + points.max(axis=0))  # the box centre: a tight-ish sphere
-            r = max(float(np.max(np.linalg.norm(vc - centre, axis=1) + self._local_radii)),
-                    float(np.max(np.linalg.norm(self.spheres[:, :3] - centre, axis=1) + self.spheres[:, 3])))
-            self._bound, self._bound_version = (centre, r), self.version
+    def bound(self) -> np.ndarray:
+        """(4,) centre (world) and radius (metres) of a sphere enclosing every sensor
+        sphere and every body volume's bounding sphere: the broad phase that lets another
+        hand skip this whole actor. Read-only view; changes at every refresh."""
         return self._bound
 
-    def volume_spheres(self) -> tuple[np.ndarray, np.ndarray]:
-        """(V, 3) world centres and (V,) radii of the body volumes' bounding spheres."""
-        R, t = self.volume_pose[:, :3, :3], self.volume_pose[:, :3, 3]
-        return np.einsum("vij,vj->vi", R, self._local_centres) + t, self._local_radii
+    def volume_spheres(self) -> np.ndarray:
+        """(V, 4) world centres and radii of the body volumes' bounding spheres."""
+        return self._volume_spheres
 
     def hand_center(self, side: str) -> np.ndarray:
         return self.frames.pose(self.model.hand_center_joint(side))

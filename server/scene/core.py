@@ -20,6 +20,7 @@ from server.model import HAND_DOFS, PREFIX, SIDES, ActorModel, build_model
 from server.motion import JointTrajectory
 from server.objects import MeshObject, SolidObject, make_object
 from server.scene import live
+from server.scene.world import Near, WorldPack
 from server.scene.actors import Actor, BodyPart, SceneError, SceneEvent, base_pose, head_mesh, palm_frustum_params
 from server.proximity import sphere_query
 from server.sensors import ClosingHand, close_hands
@@ -143,6 +144,7 @@ class Scene:
         self._next_id = 1
         self._changed = True
         self._models: dict[tuple[float, float | None], ActorModel] = {}
+        self._pack = WorldPack()  # objects and actors as flat arrays, for the compiled cull
 
     # -- public API -----------------------------------------------------------------------
 
@@ -237,9 +239,11 @@ class Scene:
             q_goal = a.q.copy()
             q_goal[hand_dofs] = goal
             q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
-            obstacles, _, spheres, _ = self._world_near(a, (side,), "")
-            live.blocked_fingers(a, side, q_goal, obstacles, spheres)
-            touching = live.touching(a, side, obstacles, spheres)
+            near = self._near(a, (side,), "")
+            obstacles = live.Primitives(near.kinds, near.params, near.poses) if near.all_primitive \
+                else near.obstacles()[0]
+            live.blocked_fingers(a, side, q_goal, obstacles, near.spheres)
+            touching = live.touching(a, side, obstacles, near.spheres)
             hand.active = touching
             hand.phase = "contact" if touching.size else "approach"
         self._follow()
@@ -907,72 +911,22 @@ class Scene:
 
     # -- world and targets -----------------------------------------------------------------------
 
+    def _near(self, a: Actor, sides, target: str) -> Near:
+        """What ``a``'s closing or live hands ``sides`` could touch: every other object,
+        other actors' body volumes and sensors, and ``a``'s own other hand, kept when
+        within reach of one of the hand centers (REACH_PER_L hand lengths, or less for a
+        hand whose open extent is smaller; the closing itself then tests every sensor
+        against what is kept). One compiled pass over the scene's packed arrays
+        (server/scene/world.py), whose cost follows what is near, not the scene's size."""
+        self._pack.sync(self)
+        L = a.model.hand_length
+        return self._pack.near(self, a, sides, target, REACH_PER_L * L, REACH_MARGIN_PER_L * L)
+
     def _world_near(self, a: Actor, sides, target: str):
-        """What ``a``'s closing or live hands ``sides`` could touch, with names: every other
-        object, other actors' body volumes, other actors' sensors and ``a``'s own other
-        hand, kept when within reach of one of the hand centers (REACH_PER_L hand lengths,
-        or less for a hand whose open extent is smaller; the closing itself then tests
-        every sensor against what is kept). Returns (obstacles, names, spheres (k, 4),
-        sphere names).
-
-        The cull runs while gathering, so its cost follows what is near, not the scene's
-        size: an actor whose bounding sphere (Actor.bound) is out of reach is skipped
-        whole (none of its volumes or sensors could pass the per-item test), and only the
-        body volumes that pass are posed."""
-        centres = np.array([a.hand_center(s)[:3, 3] for s in sides])
-        # the hand's own extent now (open), plus a margin for the thumb swinging over
-        own = np.concatenate([a.spheres[live.side_sensor_index(a.model, s)] for s in sides])
-
-        def gap(points: np.ndarray) -> np.ndarray:  # (k,) distance of points (k, 3) to the nearest hand center
-            d = points[:, None, :] - centres[None]
-            return np.sqrt(np.einsum("kci,kci->kc", d, d).min(axis=1))
-
-        extent = float(np.max(gap(own[:, :3]) + own[:, 3]))
-        reach = min(REACH_PER_L * a.model.hand_length, extent + REACH_MARGIN_PER_L * a.model.hand_length)
-        obstacles, names = [], []
-        candidates = [(n, self.get_object(n)) for n in self.object_names()
-                      if n != target and not self._owned_by(n, a.name)]
-        if candidates:
-            c = np.array([o.center for _, o in candidates])
-            r = np.array([o.bounding_radius for _, o in candidates])
-            for i in np.flatnonzero(gap(c) < reach + r):
-                names.append(candidates[i][0])
-                obstacles.append(candidates[i][1])
-        others = [o for o in self.actors.values() if o is not a]
-        bounds = [o.bound() for o in others]
-        near_actors = set()
-        if others:
-            c = np.array([b[0] for b in bounds])
-            r = np.array([b[1] for b in bounds])
-            near_actors = {others[i].name for i in np.flatnonzero(gap(c) < reach + r)}
-        target_part = self.body_parts.get(target)
-        spheres, sphere_names = [], []
-
-        def add_sensors(actor: Actor, idx: np.ndarray) -> None:
-            s = actor.spheres[idx]
-            near = idx[gap(s[:, :3]) - s[:, 3] < reach]
-            spheres.append(actor.spheres[near])
-            sphere_names.extend(f"{actor.name}/{actor.model.sensor_names[i]}" for i in near)
-
-        for other in self.actors.values():
-            if other is a:
-                for s in SIDES:
-                    if s not in sides:
-                        idx = live.side_sensor_index(other.model, s)
-                        add_sensors(other, idx[other.contact_mask[idx]])
-                continue
-            if other.name not in near_actors:
-                continue
-            exclude = None
-            if target_part is not None and target_part.owner == other.name:
-                exclude = other.model.volumes[target_part.volume].name
-            vc, vr = other.volume_spheres()
-            for vn, vo in other.volumes(exclude, np.flatnonzero(gap(vc) < reach + vr)):
-                obstacles.append(vo)
-                names.append(vn)
-            add_sensors(other, np.flatnonzero(other.contact_mask))
-        spheres = np.concatenate(spheres) if spheres else np.zeros((0, 4))
-        return obstacles, names, spheres, sphere_names
+        """:meth:`_near` as objects and names: (obstacles, names, spheres (k, 4), sphere names)."""
+        near = self._near(a, sides, target)
+        obstacles, names = near.obstacles()
+        return obstacles, names, near.spheres, near.sphere_names()
 
     def _resolve_target(self, name: str, grasper: Actor) -> str:
         """The object name a command refers to (an object, ``actor.part`` or ``actor``)."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -99,9 +100,20 @@ def group_tables(model: ActorModel, side: str) -> _GroupTables:
     return _GroupTables(dofs, dofs_ptr, own, own_ptr, chain, chain_ptr)
 
 
-def primitive_arrays(obstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(kinds (k,), params (k, 4), poses (k, 4, 4)) of the obstacles for the compiled
-    kernels, or None when one of them is not a primitive (a mesh, a composite)."""
+class Primitives(NamedTuple):
+    """Obstacles as the compiled kernels take them: kinds (k,) (primitive_kernel codes),
+    params (k, 4), world poses (k, 4, 4)."""
+
+    kinds: np.ndarray
+    params: np.ndarray
+    poses: np.ndarray
+
+
+def primitive_arrays(obstacles) -> Primitives | None:
+    """The obstacles (objects, or already :class:`Primitives`) for the compiled kernels,
+    or None when one of them is not a primitive (a mesh, a composite)."""
+    if isinstance(obstacles, Primitives):
+        return obstacles
     kinds = np.empty(len(obstacles), dtype=np.int64)
     params = np.empty((len(obstacles), 4))
     poses = np.empty((len(obstacles), 4, 4))
@@ -110,7 +122,7 @@ def primitive_arrays(obstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray] | N
         if spec is None:
             return None
         kinds[i], params[i], poses[i] = spec
-    return kinds, params, poses
+    return Primitives(kinds, params, poses)
 
 
 def _distance(obj, points: np.ndarray) -> np.ndarray:
@@ -161,7 +173,10 @@ def blocked_fingers(a: Actor, side: str, q_goal: np.ndarray, obstacles, spheres:
     """Move each finger of ``side`` from ``a.q`` toward ``q_goal`` as far as no sensor of
     that finger goes into anything (bisection over the fraction of the move: 9 fractions,
     then 9 between the last free and the first blocked one, 1/64 of the move). A finger
-    already inside something at its start does not move. Refreshes the actor."""
+    already inside something at its start does not move. Refreshes the actor.
+
+    ``obstacles``: objects, or :class:`Primitives` (then straight to the compiled
+    search); ``spheres`` (k, 4) static sphere sensors."""
     hk = hand_kinematics(a.model, side)
     wrist_R = a.frames.rotations[hk.wrist]
     wrist_p = a.frames.positions[hk.wrist]

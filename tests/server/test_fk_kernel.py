@@ -8,6 +8,7 @@ import pytest
 from server.fk_kernel import actor_state, forward_kinematics_one
 from server.kinematics import forward_kinematics, sensor_spheres, volume_poses
 from server.model import ModelError, build_model
+from server.objects import make_object
 from server.spatial import rpy_to_matrix
 
 
@@ -40,10 +41,19 @@ def test_actor_state_equals_fk_spheres_and_volume_poses(seed):
     base[:3, :3] = rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3))
     base[:3, 3] = rng.uniform(-2, 2, 3)
     batch = forward_kinematics(m, q[None], base[None])
-    frames, spheres, vols = actor_state(m, q, base)
-    np.testing.assert_allclose(frames.positions, batch.positions[0], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(spheres, sensor_spheres(m, batch)[0], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(vols, volume_poses(m, batch, base[None])[0], rtol=0, atol=1e-12)
+    state = actor_state(m, q, base)
+    np.testing.assert_allclose(state.frames.positions, batch.positions[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(state.spheres, sensor_spheres(m, batch)[0], rtol=0, atol=1e-12)
+    vols = volume_poses(m, batch, base[None])[0]
+    np.testing.assert_allclose(state.volume_poses, vols, rtol=0, atol=1e-12)
+    # each volume's bounding sphere is the posed object's, and the bound holds them all
+    for v, pose, sph in zip(m.volumes, vols, state.volume_spheres):
+        obj = make_object(v.shape, v.params, pose=pose)
+        np.testing.assert_allclose(sph[:3], obj.center, atol=1e-12)
+        assert sph[3] == pytest.approx(obj.bounding_radius)
+    c, r = state.bound[:3], state.bound[3]
+    for sph in np.concatenate([state.spheres, state.volume_spheres]):
+        assert np.linalg.norm(sph[:3] - c) + sph[3] <= r + 1e-12
     with pytest.raises(ModelError):
         actor_state(m, np.full(m.n_dofs, np.inf), base)
 
