@@ -57,6 +57,7 @@ _F4 = np.dtype("<f4")
 # on a little-endian host.
 _NATIVE_F4 = sys.byteorder == "little"
 _SMALL_BIN = 128
+_F32_MAX = float(np.finfo(np.float32).max)
 
 
 def check_name(value: Any, field: str) -> str:
@@ -204,6 +205,17 @@ def float_array(value: Any, shape: tuple[int | None, ...], field: str) -> np.nda
         if not finite:
             raise ValidationError("non-finite number (NaN or Inf)", reason="non_finite",
                                   field=field)
+        return arr
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.size:
+        # Hot path (a posture's arrays, computed in float64): one min and one max over
+        # the float64 values tell finite-and-within-float32-range (a NaN fails both
+        # comparisons), so the cast below can neither overflow nor warn.
+        _check_shape(value.shape, shape, field)
+        if not (-_F32_MAX <= value.min() and value.max() <= _F32_MAX):
+            raise ValidationError("non-finite number (NaN or Inf, or beyond float32 range)",
+                                  reason="non_finite", field=field)
+        arr = value.astype(np.float32)  # always a private, C-contiguous copy
+        arr.flags.writeable = False
         return arr
     if isinstance(value, np.ndarray):
         if value.dtype.kind not in "fiu":

@@ -86,9 +86,8 @@ class GloveMapping:
     # few microseconds where numpy's per-call overhead costs tens.
 
     def _target(self, v: list[float], base: np.ndarray) -> np.ndarray:
-        palm = np.eye(4)
-        palm[:3, :3] = rpy_to_matrix(v[15], v[14], v[13])  # roll, elevation (pitch), azimuth (yaw)
-        palm[:3, 3] = v[10:13]
+        (r0, r1, r2), (r3, r4, r5), (r6, r7, r8) = rpy_to_matrix(v[15], v[14], v[13]).tolist()  # roll, elevation, azimuth
+        palm = np.array([[r0, r1, r2, v[10]], [r3, r4, r5, v[11]], [r6, r7, r8, v[12]], [0.0, 0.0, 0.0, 1.0]])
         target = np.asarray(base, float) @ palm
         return target if self._identity_offset else target @ self.palm_offset
 

@@ -21,6 +21,8 @@ a broken contract (NaN, wrong shape) raises :class:`IKError`.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -121,6 +123,10 @@ def chain_fk(chain: ArmChain, theta: np.ndarray):
     return Rw, pw, R @ chain.tool_rotation, p + R @ chain.tool_offset
 
 
+_ORIENTATION_TOLERANCE_RAD = math.radians(ORIENTATION_TOLERANCE_DEG)
+_HALF_ORIENTATION_TOLERANCE_RAD = math.radians(0.5 * ORIENTATION_TOLERANCE_DEG)
+
+
 def _validate_one(T: np.ndarray) -> np.ndarray:
     """_validate_targets for one (4, 4) float target, in plain Python arithmetic (the
     numpy checks cost ~25 µs, a third of a warm solve)."""
@@ -196,14 +202,28 @@ class ArmIK:
         configuration from one frame to the next, and an unreachable target (the glove
         held out of reach) then costs one solve instead of 1 + RESTARTS; the arm ends as
         close as it gets and follows on from there. IKError on a bad target or posture."""
-        T = _validate_targets(target)
+        T = np.ascontiguousarray(target, dtype=float)
         if T.shape != (4, 4):
             raise IKError(f"track takes one (4, 4) target, got shape {T.shape}")
+        _validate_one(T)
         q = np.asarray(current, float)
-        if q.shape != (self.model.n_dofs,) or not np.isfinite(q).all():
+        if q.shape != (self.model.n_dofs,) or not math.isfinite(q.sum()):
             raise IKError(f"current posture must be {self.model.n_dofs} finite degrees")
-        lo, hi = self.model.dof_limits[:, 0], self.model.dof_limits[:, 1]
-        return self._solve(T[None], np.minimum(np.maximum(q, lo), hi)[None], self._no_starts)[0]
+        c = self.chain
+        # (the iteration clamps to the limits from its first step: no clamping here)
+        theta, pe, oe, its, reason, reached = ik_kernel.solve_batch(
+            c.offsets, c.axes, c.tool_offset, c.tool_rotation, c.lower, c.upper, c.natural, T[None],
+            np.radians(q[c.dofs])[None], self._no_starts, self.orientation_weight * ORIENTATION_SCALE,
+            self.max_iterations, NULL_SPACE_GAIN, DAMPING, MAX_STEP_RAD,
+            0.5 * POSITION_TOLERANCE, _HALF_ORIENTATION_TOLERANCE_RAD, POSITION_TOLERANCE,
+            _ORIENTATION_TOLERANCE_RAD)
+        posture = q.copy()
+        posture[c.dofs] = np.degrees(theta[0])
+        pe0, oe0 = float(pe[0]), math.degrees(float(oe[0]))
+        ok = pe0 <= POSITION_TOLERANCE and (self.orientation_weight == 0 or oe0 <= ORIENTATION_TOLERANCE_DEG)
+        return IKResult(posture, ok, pe0, oe0, int(its[0]),
+                        "converged" if ok else
+                        ("iteration_limit" if reason[0] == ik_kernel.ITERATION_LIMIT else "unreachable"), reached[0])
 
     def _initial(self, initial, B: int) -> np.ndarray:
         n = self.model.n_dofs

@@ -94,19 +94,26 @@ def _clear(centres, radius, own, kinds, params, poses, spheres, tol, res):
 
 @njit(cache=True)
 def block_groups(parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor_radius, wrist_R, wrist_p,
-                 q0, q_goal, g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr, moving,
+                 q0, q_goal, g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr,
                  kinds, params, poses, spheres, tol, fractions):
-    """Per group (a finger, the thumb, the palm), how far its move from ``q0`` toward
-    ``q_goal`` (n,) degrees stays free: (G,) fractions, 1 = the whole move, 0 = none
-    (already inside at the start). Groups with ``moving[g]`` False get 0 and are left
-    alone by the caller. Groups are CSR lists: DOF indices, own sensor indices (into
-    the hand's sensors) and the subtree joints that carry them.
+    """Move each group (a finger, the thumb, the palm) from ``q0`` toward ``q_goal``
+    (n,) degrees as far as it stays free. Returns (q (n,), fractions (G,)): 1 = the
+    whole move (q takes q_goal's values exactly), 0 = none (already inside at the
+    start, or nothing to move: every DOF within np.allclose of its goal). Groups are
+    CSR lists: DOF indices, own sensor indices (into the hand's sensors) and the
+    subtree joints that carry them.
 
     The search is the numpy path's: the first blocked one of ``fractions``, then
     ``fractions`` again between the last free and the first blocked one, keeping the
     last free; a sub-search with nothing free keeps the lower bound."""
-    G = moving.shape[0]
+    G = g_dofs_ptr.shape[0] - 1
     best = np.zeros(G)
+    q = q0.copy()
+    moving = np.zeros(G, np.bool_)
+    for g in range(G):
+        for d in g_dofs[g_dofs_ptr[g]:g_dofs_ptr[g + 1]]:
+            if not abs(q0[d] - q_goal[d]) <= 1e-8 + 1e-5 * abs(q_goal[d]):  # np.allclose, per DOF
+                moving[g] = True
     h = parent.shape[0]
     R = np.empty((h, 3, 3))
     P = np.empty((h, 3))
@@ -146,7 +153,11 @@ def block_groups(parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor
             best[g] = chosen
         for d in dofs:  # the next group starts from q0 again
             trial[d] = q0[d]
-    return best
+            if best[g] == 1.0:
+                q[d] = q_goal[d]
+            elif best[g] > 0.0:
+                q[d] = q0[d] + best[g] * (q_goal[d] - q0[d])
+    return q, best
 
 
 @njit(cache=True)

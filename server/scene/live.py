@@ -182,27 +182,17 @@ def blocked_fingers(a: Actor, side: str, q_goal: np.ndarray, obstacles, spheres:
     wrist_p = a.frames.positions[hk.wrist]
     q0 = a.q.copy()
     q = q0.copy()
-    same = np.abs(q0 - q_goal) <= 1e-8 + 1e-5 * np.abs(q_goal)  # np.allclose, per DOF
     prims = primitive_arrays(obstacles)
     if prims is not None:  # the compiled search (server/live_kernel.py): same answers
-        groups = finger_groups(a.model, side)
         t = group_tables(a.model, side)
-        moving = np.array([not same[dofs].all() for dofs, _ in groups])
-        best = live_kernel.block_groups(
+        a.q, _ = live_kernel.block_groups(
             hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint, hk.sensor_offset, hk.sensor_radius,
-            np.ascontiguousarray(wrist_R), np.ascontiguousarray(wrist_p), q0, np.ascontiguousarray(q_goal, float),
-            t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr, moving, *prims,
+            wrist_R, wrist_p, q0, np.ascontiguousarray(q_goal, float),
+            t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr, *prims,
             np.ascontiguousarray(spheres, float).reshape(-1, 4), BLOCK_TOLERANCE, _FRACTIONS)
-        for (dofs, _), go, f in zip(groups, moving, best):
-            if not go:
-                continue
-            if f == 1.0:
-                q[dofs] = q_goal[dofs]
-            elif f > 0.0:
-                q[dofs] = q0[dofs] + f * (q_goal[dofs] - q0[dofs])
-        a.q = q
         a.refresh()
         return
+    same = np.abs(q0 - q_goal) <= 1e-8 + 1e-5 * np.abs(q_goal)  # np.allclose, per DOF
     groups = [(dofs, own) for dofs, own in finger_groups(a.model, side) if not same[dofs].all()]
     if groups:
         first = _free(hk, q0, q_goal, wrist_R, wrist_p, [(d, o, _FRACTIONS) for d, o in groups], obstacles, spheres)

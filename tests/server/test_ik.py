@@ -174,3 +174,15 @@ def test_track_rejects_bad_targets(model, ik, bad):
         ik.track(bad, model.natural_posture())
     with pytest.raises(IKError):
         ik.track(np.eye(4), np.zeros(3))
+
+
+def test_track_is_a_solve_without_restarts(model):
+    no_restarts = ArmIK(model, "right", restarts=0)
+    tracker = ArmIK(model, "right")
+    q = model.natural_posture()
+    for T in random_targets(model, 20, seed=5):
+        a, b = tracker.track(T, q), no_restarts.solve(T, q)
+        np.testing.assert_array_equal(a.posture, b.posture)
+        assert (a.success, a.reason, a.iterations) == (b.success, b.reason, b.iterations)
+        assert a.position_error == b.position_error and a.orientation_error_deg == pytest.approx(b.orientation_error_deg)
+        np.testing.assert_array_equal(a.hand_center, b.hand_center)
