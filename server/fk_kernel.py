@@ -11,6 +11,7 @@ tests/server/test_fk_kernel.py.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -144,12 +145,18 @@ def actor_state(model: ActorModel, q_deg: np.ndarray, base: np.ndarray) -> Actor
     """Everything ``Actor.refresh`` needs of one posture in one compiled call: equal to
     ``forward_kinematics`` + ``sensor_spheres`` + ``volume_poses`` within 1e-12."""
     q = np.asarray(q_deg, dtype=np.float64)
-    if q.shape != (model.n_dofs,) or not np.all(np.isfinite(q)):
+    if q.shape != (model.n_dofs,) or not math.isfinite(q.sum()):  # a NaN or Inf makes the sum non-finite
         raise ModelError(f"posture must be {model.n_dofs} finite values, got shape {q.shape}")
     B = np.asarray(base, dtype=np.float64)
-    rot, pos, spheres, vols, vsph, bound = _state(*_tables(model), np.radians(q), np.ascontiguousarray(B[:3, :3]),
-                                                  np.ascontiguousarray(B[:3, 3]), *_state_tables(model))
+    joints, sensors = _all_tables(model)
+    rot, pos, spheres, vols, vsph, bound = _state(*joints, np.radians(q), np.ascontiguousarray(B[:3, :3]),
+                                                  np.ascontiguousarray(B[:3, 3]), *sensors)
     return ActorState(Frames(rot, pos), spheres, vols, vsph, bound)
+
+
+@lru_cache(maxsize=64)
+def _all_tables(model: ActorModel):
+    return _tables(model), _state_tables(model)
 
 
 def forward_kinematics_one(model: ActorModel, q_deg: np.ndarray, base: np.ndarray | None = None) -> Frames:

@@ -73,13 +73,19 @@ def check_pose(pose: Any, what: str = "pose") -> np.ndarray:
         raise ObjectError(f"{what} must be a 4x4 array of numbers ({exc})") from None
     if m.shape != (4, 4):
         raise ObjectError(f"{what} must be 4x4, got shape {m.shape}")
-    if not np.all(np.isfinite(m)):
+    # plain float arithmetic on 16 numbers: a held object's pose is set every glove
+    # frame, and the numpy version of these checks cost ~20 µs
+    (a, b, c, _), (d, e, f, _), (g, h, i, _), last = m.tolist()
+    if not math.isfinite(sum(last) + a + b + c + d + e + f + g + h + i + m[0, 3] + m[1, 3] + m[2, 3]):
         raise ObjectError(f"{what} has non-finite entries")
-    if not np.allclose(m[3], (0.0, 0.0, 0.0, 1.0), atol=POSE_ORTHONORMAL_TOL):
-        raise ObjectError(f"{what} last row must be [0, 0, 0, 1], got {m[3].tolist()}")
-    r = m[:3, :3]
-    if (np.abs(r.T @ r - np.eye(3)).max() > POSE_ORTHONORMAL_TOL
-            or abs(np.linalg.det(r) - 1.0) > POSE_ORTHONORMAL_TOL):
+    tol = POSE_ORTHONORMAL_TOL
+    if not (abs(last[0]) <= tol and abs(last[1]) <= tol and abs(last[2]) <= tol
+            and abs(last[3] - 1.0) <= tol + 1e-5):  # np.allclose(last, (0, 0, 0, 1), atol=tol)
+        raise ObjectError(f"{what} last row must be [0, 0, 0, 1], got {last}")
+    gram = (a * a + d * d + g * g - 1.0, b * b + e * e + h * h - 1.0, c * c + f * f + i * i - 1.0,
+            a * b + d * e + g * h, a * c + d * f + g * i, b * c + e * f + h * i)  # R^T R - I
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if max(abs(x) for x in gram) > tol or abs(det - 1.0) > tol:
         raise ObjectError(f"{what} rotation block is not a proper rotation (orthonormal, det +1)")
     m[3] = (0.0, 0.0, 0.0, 1.0)
     return m

@@ -246,7 +246,7 @@ class Scene:
             touching = live.touching(a, side, obstacles, near.spheres)
             hand.active = touching
             hand.phase = "contact" if touching.size else "approach"
-        self._follow()
+        self._follow(a.name)
         self._changed = True
         return {"phase": hand.phase, "ik_success": result.success, "position_error_m": result.position_error,
                 "active": [a.model.sensor_names[i] for i in (hand.active if hand.active is not None else [])]}
@@ -279,7 +279,14 @@ class Scene:
         centres, radii = a.spheres[idx, :3], a.spheres[idx, 3]
         names = [a.model.sensor_names[i][2:] for i in idx]
         fingers = np.array([n.split("_", 1)[0] for n in names])
-        for name, obj in self.objects.items():
+        # only objects whose bounding sphere reaches one of the active sensors
+        self._pack.sync(self)
+        pack = self._pack
+        d = np.linalg.norm(pack.obj_bounds[:, None, :3] - centres[None], axis=-1) - radii[None]
+        reached = set(np.flatnonzero((d <= pack.obj_bounds[:, 3:4] + LIVE_TOUCH).any(axis=1)).tolist())
+        for row, (name, obj) in enumerate(zip(pack.object_names, pack.objects)):
+            if row not in reached or name not in self.objects:
+                continue
             if any(h[0] == a.name and h[1] == side for h in self.held_by.get(name, [])):
                 continue
             near = sphere_query(obj, centres, radii, LIVE_TOUCH)[0] - radii <= LIVE_TOUCH
@@ -968,8 +975,10 @@ class Scene:
         self._changed = True
         return name
 
-    def _follow(self) -> None:
-        """Body parts follow their owners; held objects follow their primary holder."""
+    def _follow(self, moved: str | None = None) -> None:
+        """Body parts follow their owners; held objects follow their primary holder.
+        ``moved``: only that actor moved since the last call (a glove frame), so only
+        what it holds or owns needs looking at."""
         for bp in self.body_parts.values():
             owner = self.actors.get(bp.owner)
             if owner is not None and bp.version != owner.version:
@@ -980,6 +989,8 @@ class Scene:
             if not holders or name in self.body_parts:
                 continue
             actor, side = holders[0]
+            if moved is not None and actor != moved:
+                continue
             a = self.actors.get(actor)
             h = a.hands[side] if a else None
             if h is None or h.relative is None:
