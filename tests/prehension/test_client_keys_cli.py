@@ -41,7 +41,8 @@ class KeyedServer:
 @pytest.fixture(scope="module")
 def keyed(tmp_path_factory) -> KeyedServer:
     """A server with --keys DIR: DIR allows ``client`` and ``viewer``; ``rogue`` has a key
-    pair in DIR but its public key was removed from DIR/clients/. Actor ``ann`` exists."""
+    pair in DIR but its public key was removed from DIR/clients/. Actor ``ann`` exists and
+    reaches for a ball for ten minutes (the server sends postures of actors that move)."""
     d = tmp_path_factory.mktemp("keyed") / "keys"
     for name in ("viewer", "rogue"):
         r = _cli("keys", "generate", d, "--name", name)
@@ -56,6 +57,11 @@ def keyed(tmp_path_factory) -> KeyedServer:
     try:
         # the server imports numpy/scipy/trimesh before it binds: a generous first timeout
         r = server.ctl("add_actor", "--name", "ann", timeout=25)
+        assert r.returncode == 0, r.stderr
+        r = server.ctl("add_object", "--name", "ball", "--shape", "sphere", "--params", '{"radius": 0.03}',
+                       "--position", "[0.4, -0.18, 1.0]")
+        assert r.returncode == 0, r.stderr
+        r = server.ctl("grasp", "--actor", "ann", "--object", "ball", "--duration", "600", timeout=25)
         assert r.returncode == 0, r.stderr
         yield server
     finally:
