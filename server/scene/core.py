@@ -215,17 +215,22 @@ class Scene:
         if hand.busy():
             raise SceneError("busy", f"{actor}'s {side} hand is {hand.phase}")
         target = np.asarray(hand_center_world, float)
-        if target.shape != (4, 4) or not np.isfinite(target).all():
+        if target.shape != (4, 4) or not math.isfinite(target.sum()):
             raise SceneError("bad_request", "hand_center_world must be a finite (4, 4) pose")
         hand_dofs = a.model.hand_dofs(side)
         goal = a.q[hand_dofs]  # a copy (fancy indexing)
         if flexion is not None:
             if isinstance(flexion, dict):
-                for name, value in flexion.items():
-                    i = _HAND_DOF_INDEX.get(name)
-                    if i is None:
-                        raise SceneError("bad_request", f"unknown hand DOF {name!r}")
-                    goal[i] = float(value)
+                try:
+                    idx = [_HAND_DOF_INDEX[name] for name in flexion]
+                    values = np.fromiter(flexion.values(), float, len(idx))
+                except KeyError as exc:
+                    raise SceneError("bad_request", f"unknown hand DOF {exc.args[0]!r}") from None
+                except (TypeError, ValueError):
+                    raise SceneError("bad_request", "flexion values must be numbers (degrees)") from None
+                if not math.isfinite(values.sum()):
+                    raise SceneError("bad_request", "flexion values must be finite")
+                goal[idx] = values
             else:
                 values = np.asarray(flexion, float)
                 if values.shape != (len(HAND_DOFS),) or not np.isfinite(values).all():

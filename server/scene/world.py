@@ -43,7 +43,8 @@ class WorldPack:
         self.obj_params = np.zeros((0, 4))
         self.obj_poses = np.zeros((0, 4, 4))
         self.obj_bounds = np.zeros((0, 4))
-        self.actors: list[Any] = []
+        self.actors: tuple[Any, ...] = ()
+        self.row: dict[int, int] = {}  # id(actor) -> row
         self._versions: list[int] = []
         self.act_bounds = np.zeros((0, 4))
         self.vol_kinds = np.zeros((0, 0), np.int64)
@@ -64,12 +65,13 @@ class WorldPack:
             for i, obj in enumerate(self.objects):
                 if obj._pose is not self._object_refs[i]:
                     self._object_row(i, obj)
-        actors = list(scene.actors.values())
-        if len(actors) != len(self.actors) or any(a is not b for a, b in zip(actors, self.actors)):
+        actors = tuple(scene.actors.values())
+        if actors != self.actors:  # Actor has no __eq__: identity, compared in C
             self._rebuild_actors(actors)
         else:
+            versions = self._versions
             for i, a in enumerate(actors):
-                if a.version != self._versions[i]:
+                if a.version != versions[i]:
                     self._actor_row(i, a)
 
     # -- objects ------------------------------------------------------------------------
@@ -95,8 +97,9 @@ class WorldPack:
 
     # -- actors -------------------------------------------------------------------------
 
-    def _rebuild_actors(self, actors: list) -> None:
-        self.actors = list(actors)
+    def _rebuild_actors(self, actors: tuple) -> None:
+        self.actors = actors
+        self.row = {id(a): i for i, a in enumerate(actors)}
         n = len(actors)
         V = max((len(a.model.volumes) for a in actors), default=0)
         m = max((len(a.model.sensor_names) for a in actors), default=0)
@@ -132,13 +135,13 @@ class WorldPack:
         from server import live_kernel
         from server.scene.live import side_sensor_index
 
-        row = next(i for i, b in enumerate(self.actors) if b is a)
+        row = self.row[id(a)]
         model = a.model
         hc = np.array([a.frames.positions[model.hand_center_joint(s)] for s in sides])
         own_idx = [side_sensor_index(model, s) for s in sides]
         own = a.spheres[own_idx[0]] if len(own_idx) == 1 else a.spheres[np.concatenate(own_idx)]
         obj_use = np.ones(len(self.objects), bool)
-        if target in self.object_names or scene.body_parts:
+        if target or scene.body_parts:
             for i, n in enumerate(self.object_names):
                 bp = scene.body_parts.get(n)
                 if n == target or (bp is not None and bp.owner == a.name):
