@@ -12,7 +12,7 @@ and the service's whole per-frame path for N glove-driven actors.
    gloves would send them, on one thread. Glove frames per second, and what that is in
    actors at 120 Hz: the most one server thread could keep up with if nothing else ran
    (benchmarks/e2e.py measures the real thing over TCP with 16 viewers). The median of
-   ``--runs`` runs.
+   ``--runs`` runs, by CPU time of the process (the wall-clock rate is printed too).
 
 The 16 glove values are built as the daemon does for ``sim:`` (flexion fractions × 90,
 palm position, angles) from ``glove_daemon.motion.reach_grasp_release(t)``, each
@@ -22,6 +22,7 @@ glove at its own phase of the cycle.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 from pathlib import Path
@@ -100,20 +101,25 @@ def service_ceiling(n_actors: int, seconds_of_gloves: float, period: float) -> d
                                                 glove_values(k / GLOVE_HZ + i * period / max(n_actors, 1), period)
                                                 .astype(np.float32)))
                   for k in range(per_glove) for i in range(n_actors)]
+        gc.collect()
+        gc.freeze()  # as MotionServer.run does before its loop
         warm = n_actors * int(GLOVE_HZ)  # the first second of every glove
         for f in frames[:warm]:
             srv._glove_frame(protocol.decode(f), time.monotonic())
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for f in frames[warm:]:
             srv._glove_frame(protocol.decode(f), time.monotonic())
-        dt = time.perf_counter() - t0
+        # CPU seconds, not wall: on a shared box the wall clock also counts the time other
+        # processes had the core (the wall figure is kept alongside)
+        dt, wall = time.process_time() - c0, time.perf_counter() - t0
         n = len(frames) - warm
         kinds = [e.kind for e in srv.scene.events]
         return {"actors": n_actors, "frames": n, "frames_per_s": n / dt, "us_per_frame": dt / n * 1e6,
-                "actors_at_120hz": n / dt / GLOVE_HZ, "drops": dict(srv.drops),
+                "actors_at_120hz": n / dt / GLOVE_HZ, "wall_frames_per_s": n / wall, "drops": dict(srv.drops),
                 "grasped": kinds.count("grasped"), "released": kinds.count("released")}
     finally:
         srv.close()
+        gc.unfreeze()
 
 
 def main() -> int:
@@ -143,7 +149,8 @@ def main() -> int:
           f" phases {d['phases']}")
     for c in ceilings:
         print(f"service, {c['actors']:3d} actors: {c['frames_per_s']:7.0f} glove frames/s on one thread "
-              f"({c['us_per_frame']:.0f} µs each) = {c['actors_at_120hz']:.1f} actors at 120 Hz "
+              f"({c['us_per_frame']:.0f} µs CPU each; wall {c['wall_frames_per_s']:.0f}/s) = "
+              f"{c['actors_at_120hz']:.1f} actors at 120 Hz "
               f"(runs {c['runs_frames_per_s']}; {c['grasped']} grasped, {c['released']} released; drops {c['drops']})")
     return 0
 

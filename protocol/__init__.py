@@ -23,6 +23,7 @@ from protocol.codec import (
     decode,
     decode_map,
     encode,
+    encode_posture,
     stream_unpacker,
 )
 from protocol.commands import (
@@ -84,6 +85,7 @@ __all__ = [
     "Reply",
     "ErrorInfo",
     "encode",
+    "encode_posture",
     "decode",
     "decode_map",
     "stream_unpacker",

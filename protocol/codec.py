@@ -9,13 +9,17 @@ stack (1024) and, inside free-form values, by :data:`protocol.fields.MAX_DEPTH`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import msgpack
 
+import numpy as np
+
 from protocol.errors import DecodeError, MessageTooLarge, ValidationError
-from protocol.messages import Event, Hand, Message, Model, Posture, Scene, check_version
+from protocol.fields import _F4, _F32_MAX, check_name, check_uint
+from protocol.messages import (HAND_SIDES, VERSION, Event, Hand, HandState, Message, Model, Posture, Scene,
+                               SourceFrame, check_version)
 
 __all__ = ["DEFAULT_MAX_SIZE", "MAX_TOPIC_LEN", "encode", "decode", "unpack_map", "pack_map",
            "stream_unpacker"]
@@ -111,6 +115,48 @@ def encode(msg: Message) -> list[bytes]:
     if type(msg) not in _TOPICAL:
         raise TypeError(f"not a protocol message: {type(msg).__name__}")
     return [msg.topic.encode("ascii"), pack_map(msg.to_wire())]
+
+
+def encode_posture(actor: str, seq: int, t_ns: int, dofs: np.ndarray, joints: np.ndarray, sensors: np.ndarray,
+                   active: np.ndarray, hands: Mapping[str, HandState], source: SourceFrame | None = None
+                   ) -> list[bytes]:
+    """``encode(Posture(actor, seq, ...))`` in one pass, for a producer of float numpy
+    arrays (the motion server: every posture it publishes). The same checks as building
+    the Posture (name, uints, shapes, every number finite and within float32, radii
+    >= 0, one flag per sensor, hands keyed ``left``/``right`` with HandState values) and
+    the same bytes (tested), without the message object: a third of the cost.
+    Raises ValidationError."""
+    check_name(actor, "actor")
+    check_uint(seq, "seq")
+    check_uint(t_ns, "t_ns")
+    out = {"v": VERSION, "type": "posture", "actor": actor, "seq": seq, "t_ns": t_ns}
+    for name, arr, width in (("dofs", dofs, 0), ("joints", joints, 3), ("sensors", sensors, 4)):
+        if type(arr) is not np.ndarray or arr.dtype.kind != "f" or arr.ndim != (1 if width == 0 else 2) \
+                or (width and arr.shape[1] != width):
+            shape = "(n,)" if width == 0 else f"(n, {width})"
+            raise ValidationError(f"expected a float array of shape {shape}", reason="bad_shape", field=name)
+        if arr.size and not (-_F32_MAX <= arr.min() and arr.max() <= _F32_MAX):  # a NaN fails both
+            raise ValidationError("non-finite number (NaN or Inf, or beyond float32 range)",
+                                  reason="non_finite", field=name)
+        out[name] = arr.astype(_F4).tobytes()
+    if sensors.size and sensors[:, 3].min() < 0:
+        raise ValidationError("a sensor radius is negative", reason="out_of_range", field="sensors")
+    if type(active) is not np.ndarray or active.dtype != np.bool_ or active.shape != (sensors.shape[0],):
+        raise ValidationError(f"expected {sensors.shape[0]} bool flags", reason="bad_shape", field="active")
+    out["active"] = active.view(np.uint8).tobytes()
+    wire_hands = {}
+    for side in HAND_SIDES:
+        state = hands.get(side)
+        if state is None:
+            continue
+        if type(state) is not HandState:
+            raise ValidationError("expected a HandState", reason="wrong_type", field=f"hands.{side}")
+        wire_hands[side] = state.to_wire()
+    out["hands"] = wire_hands
+    if source is not None and type(source) is not SourceFrame:
+        raise ValidationError("expected a SourceFrame or None", reason="wrong_type", field="source")
+    out["source"] = None if source is None else source.to_wire()
+    return [("posture/" + actor).encode("ascii"), pack_map(out)]
 
 
 def decode_map(data: Any) -> Message:

@@ -347,6 +347,15 @@ class Scene:
         return protocol.Posture(actor, a.seq, self.t_ns() if t_ns is None else t_ns, a.q, a.frames.positions,
                                 a.spheres, a.active_flags(), {s: h.state() for s, h in a.hands.items()}, source)
 
+    def posture_frames(self, actor: str, t_ns: int, source: protocol.SourceFrame | None = None) -> list[bytes]:
+        """``protocol.encode(self.posture_message(actor, t_ns, source))`` in one pass
+        (protocol.encode_posture: same checks, same bytes, a third of the cost); takes
+        the actor's next ``seq`` likewise. The service publishes every posture this way."""
+        a = self._actor(actor)
+        a.seq += 1
+        return protocol.encode_posture(actor, a.seq, t_ns, a.q, a.frames.positions, a.spheres, a.active_flags(),
+                                       {s: h.state() for s, h in a.hands.items()}, source)
+
     def posture_key(self, actor: str) -> tuple:
         """Changes whenever what :meth:`posture_message` would say changes (apart from
         seq and time): the posture version and each hand's state and contacts."""

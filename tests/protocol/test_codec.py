@@ -5,6 +5,7 @@ from __future__ import annotations
 import struct
 
 import msgpack
+import numpy as np
 import pytest
 
 import protocol
@@ -175,3 +176,66 @@ def test_protocol_is_sans_io():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=cli_env(), cwd=ROOT, timeout=60, check=True).stdout
     assert out.strip() == "[]"
+
+
+# -- encode_posture: the one-pass encoder of the server's postures -----------------------
+
+
+def _posture_args(rng, m=7, k=5, n=9):
+    sensors = rng.uniform(-1, 1, (m, 4))
+    sensors[:, 3] = rng.uniform(0.001, 0.02, m)
+    hands = {"right": protocol.HandState("contact", "ball", None), "left": protocol.HandState("idle")}
+    return ("ann", int(rng.integers(0, 2**40)), int(rng.integers(0, 2**62)), rng.uniform(-180, 180, n),
+            rng.uniform(-2, 2, (k, 3)), sensors, rng.uniform(0, 1, m) > 0.5, hands)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_encode_posture_gives_the_bytes_of_encode_posture_message(seed):
+    rng = np.random.default_rng(seed)
+    args = _posture_args(rng)
+    source = protocol.SourceFrame("g0", 12, 345) if seed % 2 else None
+    expected = protocol.encode(protocol.Posture(*args, source=source))
+    assert protocol.encode_posture(*args, source=source) == expected
+    decoded = protocol.decode(expected)
+    assert decoded.actor == "ann" and decoded.source == source
+
+
+@pytest.mark.parametrize("change, reason", [
+    (lambda a: a.__setitem__(3, np.array([1.0, np.nan])), "non_finite"),
+    (lambda a: a.__setitem__(4, np.full((5, 3), np.inf)), "non_finite"),
+    (lambda a: a.__setitem__(3, np.array([1e39])), "non_finite"),
+    (lambda a: a.__setitem__(4, np.zeros((5, 2))), "bad_shape"),
+    (lambda a: a.__setitem__(5, np.zeros((7, 3))), "bad_shape"),
+    (lambda a: a.__setitem__(6, np.ones(6, bool)), "bad_shape"),
+    (lambda a: a.__setitem__(0, "no spaces allowed"), "bad_name"),
+    (lambda a: a.__setitem__(1, -1), "out_of_range"),
+    (lambda a: a.__setitem__(7, {"right": ("contact", None, None)}), "wrong_type"),
+])
+def test_encode_posture_refuses_what_posture_refuses(change, reason):
+    args = list(_posture_args(np.random.default_rng(0)))
+    change(args)
+    with pytest.raises(protocol.ValidationError) as exc:
+        protocol.encode_posture(*args)
+    assert exc.value.reason == reason
+    with pytest.raises(protocol.ValidationError):
+        protocol.Posture(*args)
+
+
+def test_encode_posture_takes_only_float_arrays_and_bool_flags():
+    """Stricter than Posture, which also takes lists and 0/1 integers: the fast path is
+    for producers of numpy arrays, and says so rather than converting."""
+    for index, value in ((3, [1.0, 2.0]), (6, np.ones(7, np.int64)), (3, np.arange(9))):
+        args = list(_posture_args(np.random.default_rng(2)))
+        args[index] = value
+        with pytest.raises(protocol.ValidationError) as exc:
+            protocol.encode_posture(*args)
+        assert exc.value.reason == "bad_shape"
+
+
+def test_encode_posture_refuses_a_negative_radius():
+    args = list(_posture_args(np.random.default_rng(1)))
+    args[5] = args[5].copy()
+    args[5][2, 3] = -0.01
+    with pytest.raises(protocol.ValidationError) as exc:
+        protocol.encode_posture(*args)
+    assert exc.value.reason == "out_of_range"

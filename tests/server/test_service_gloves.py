@@ -1,0 +1,88 @@
+"""The service's glove path, in process, over real ZeroMQ TCP sockets on 127.0.0.1: a
+lagging loop uses the newest frame of each glove and counts the ones it skipped, and a
+tick does not send again the posture a glove frame just sent."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import zmq
+
+import protocol
+from server.service import POSTURE_EVERY_S, MotionServer
+
+
+def _recv_all(sub, seconds=0.5):
+    out, end = [], time.monotonic() + seconds
+    while time.monotonic() < end:
+        if sub.poll(50):
+            while True:
+                try:
+                    out.append(protocol.decode(sub.recv_multipart(zmq.NOBLOCK)))
+                except zmq.Again:
+                    break
+    return out
+
+
+@pytest.fixture
+def rig():
+    ctx = zmq.Context()
+    glove = ctx.socket(zmq.PUB)
+    glove.setsockopt(zmq.LINGER, 0)
+    port = glove.bind_to_random_port("tcp://127.0.0.1")
+    srv = MotionServer(bind_pub="tcp://127.0.0.1:0", bind_cmd="tcp://127.0.0.1:0", context=ctx,
+                       gloves={"g0": f"tcp://127.0.0.1:{port}"})
+    sub = ctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.SUBSCRIBE, b"posture/")
+    sub.setsockopt(zmq.LINGER, 0)
+    sub.connect(srv.pub_endpoint)
+    assert srv.handle(protocol.Request(1, "add_actor", {"name": "ann"})).ok
+    assert srv.handle(protocol.Request(2, "attach_glove", {"actor": "ann", "side": "right", "glove": "g0"})).ok
+    time.sleep(0.3)  # both subscriptions reach their publishers
+    yield srv, glove, sub
+    srv.close()
+    for s in (glove, sub):
+        s.close(0)
+    ctx.term()
+
+
+def _frame(seq: int) -> list[bytes]:
+    values = np.zeros(16, np.float32)
+    values[10:13] = (0.35, -0.2, 1.0)  # a palm in front of the actor
+    return protocol.encode(protocol.Hand("g0", "s1", seq, time.time_ns(), time.time_ns(), True, values))
+
+
+def test_a_lagging_loop_uses_the_newest_frame_and_counts_the_rest(rig):
+    srv, glove, sub = rig
+    for seq in range(5):
+        glove.send_multipart(_frame(seq))
+    assert srv.sub.poll(5000)
+    time.sleep(0.5)  # all five wait in the queue, as for a loop that fell behind
+    srv._drain_gloves()
+    assert srv.counts["glove_frames_in"] == 5
+    assert srv.stats()["frames_superseded"] == 4 and srv.stats()["drops_total"] == 0
+    sourced = [m for m in _recv_all(sub) if m.source is not None]
+    assert [m.source.seq for m in sourced] == [4]
+
+
+def test_a_tick_does_not_resend_what_a_glove_frame_just_sent(rig):
+    srv, glove, sub = rig
+    srv.tick(1 / 60)  # the actor's first posture
+    glove.send_multipart(_frame(0))
+    deadline = time.monotonic() + 5
+    while srv.counts["glove_frames_in"] < 1 and time.monotonic() < deadline:
+        if srv.sub.poll(100):
+            srv._drain_gloves()
+    for _ in range(5):
+        srv.tick(1 / 60)
+    got = _recv_all(sub)
+    sourced = [m for m in got if m.source is not None]
+    assert len(sourced) == 1
+    after = [m for m in got if m.seq > sourced[0].seq]
+    assert after == [], "ticks re-sent a posture that had not changed"
+    time.sleep(POSTURE_EVERY_S + 0.05)
+    srv.tick(1 / 60)  # ... but once a second it goes out again, for viewers that joined since
+    again = _recv_all(sub)
+    assert [m.source for m in again] == [None] and again[0].seq == sourced[0].seq + 1
