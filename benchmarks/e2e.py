@@ -1,15 +1,46 @@
 """End to end over loopback: glove capture to a subscriber's receipt, and capacity.
 
-    python benchmarks/e2e.py [--seconds 6] [--json] [--quick]
+    python benchmarks/e2e.py [--seconds 6] [--warmup 2] [--json] [--quick]
+                             [--max-actors 64] [--viewers 16] [--burst]
 
-1. Latency: a glove daemon on the synthetic glove at 120 frames/s drives one actor's
-   hand on a motion server; a subscriber measures now - source.t_capture_ns of every
-   posture the glove drove (median, p99). Targets: median <= 1 ms, p99 <= 5 ms.
-2. Glove-driven actors: N daemons at 120 Hz each drive one actor while 16 viewers
-   subscribe; the largest N whose postures keep >= 90 % of the glove rate (target 32).
-3. Scripted actors: N actors with a grasp each at a 60 Hz tick while 16 viewers
-   subscribe; the largest N for which the server keeps >= 54 Hz (target 64).
-Every process is real and on 127.0.0.1; every loop is bounded in time.
+1. Latency: a real glove daemon (``prehension glove --device sim:?rate=120``) drives one
+   actor's right hand on a real ``prehension server``; a subscriber measures ``now -
+   source.t_capture_ns`` of every posture the glove drove, over ``--seconds`` after a
+   1 s warm-up (median, p99; targets median <= 1 ms, p99 <= 5 ms). Breakdown, per frame
+   matched by ``seq`` (a second subscriber on the daemon gives ``t_send_ns``): daemon
+   capture -> send; send -> the posture's ``t_ns`` (hop to the server, decode, IK and
+   fingers; the server stamps ``t_ns`` just before encoding); ``t_ns`` -> receipt
+   (encode, PUB, hop to the subscriber).
+2. Glove-driven actors at 120 Hz, ``--viewers`` (16) viewers: for N in 1, 2, 4, 8, 16,
+   24, 32, 48, 64 (up to ``--max-actors``, stopping after the first failure), one
+   server with N actors ``a<i>`` (1.5 m apart in y), a ball ``b<i>`` (sphere, r 0.04 m)
+   where the sim glove's hand grasps (``base @ OBJECT_POSITION``), and each actor's
+   right hand attached to its own glove ``g<i>``. The gloves come from one load
+   generator process (``_e2e_gloves.py``: N PUB endpoints, N sessions, the daemon's
+   exact frames, 120 Hz each, staggered over the period, glove i a fraction i/N ahead
+   in the 4 s reach-grasp-release cycle), so during the window every hand reaches,
+   touches, grasps the ball (live hold), lifts, releases it and returns. The viewers
+   are one process (``_e2e_viewers.py``: 16 SUB sockets on ``posture/``). After
+   ``--warmup`` s, over a window of ``--seconds``: N passes when the slowest viewer
+   gets >= 90 % of N x 120 sourced postures a second and the generator itself kept up
+   (>= 97 % of its frames sent, p99 lag <= one period; else the run is INVALID: the
+   harness, not the server, was short). Target: >= 32.
+3. Scripted actors at 60 Hz, 16 viewers: for N in 1, 4, 8, 16, 32, 48, 64, N actors
+   with a ball each, and a ``run_scenario`` timeline in which every actor grasps its
+   ball (reach 1 s, then the fingers close until contact: ``hands = "right"``),
+   releases it 2 s later (0.5 s, the hand opens and retreats) and grasps again 3 s
+   after the first grasp, and so on, actor i starting i/N of the 3 s cycle later. So
+   during the window arms are reaching or retreating and fingers closing or opening,
+   and grasps are planned (in the tick) about N/3 times a second. N passes when the
+   tick rate over the window (from ``stats`` ticks) is >= 54 Hz and the slowest
+   viewer gets >= 90 % of N x 60 postures a second. Target: >= 64.
+
+Per N it prints the kept fraction, the server's ``stats`` over the window (frames in,
+postures out, drops, tick rate, capture-to-publish latency), the generator's lag,
+the CPU used in the window by the server, the generator and the viewers (CPU seconds
+per second, from /proc/<pid>/stat: 1.0 = one core saturated) and the whole box's CPU
+busy fraction. Every process is real and on 127.0.0.1; every loop is bounded in time.
+Exit status 0 whatever the figures (MISS is printed; benchmarks/README.md).
 """
 
 from __future__ import annotations
@@ -31,8 +62,23 @@ import numpy as np  # noqa: E402
 import zmq  # noqa: E402
 
 import protocol  # noqa: E402
+from glove_daemon.motion import OBJECT_POSITION  # noqa: E402
+from server.scene.actors import base_pose  # noqa: E402
 
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
+HERE = ROOT / "benchmarks"
+GLOVE_RATE = 120.0
+TICK_RATE = 60.0
+SPACING_M = 1.5
+BALL_RADIUS_M = 0.04
+GLOVE_COUNTS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
+SCRIPTED_COUNTS = (1, 4, 8, 16, 32, 48, 64)
+KEEP = 0.9  # fraction of the expected postures the slowest viewer must get
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
 
 
 def free_port() -> int:
@@ -42,8 +88,30 @@ def free_port() -> int:
 
 
 def start(*argv: str) -> subprocess.Popen:
+    """A ``prehension`` subcommand as its own process (output discarded)."""
     return subprocess.Popen([sys.executable, "-m", "prehension", *argv], env=ENV, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, cwd=ROOT)
+
+
+def start_helper(script: str, *argv: str) -> subprocess.Popen:
+    """A ``benchmarks/_e2e_*.py`` helper; its stdout (JSON lines) is piped back."""
+    return subprocess.Popen([sys.executable, str(HERE / script), *argv], env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, cwd=ROOT, text=True)
+
+
+def read_json_line(proc: subprocess.Popen, timeout: float = 30.0) -> dict:
+    """The next JSON line of a helper's stdout (TimeoutError after ``timeout`` s)."""
+    import select
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        ready, _, _ = select.select([proc.stdout], [], [], max(0.0, end - time.monotonic()))
+        if ready:
+            line = proc.stdout.readline()
+            if not line:
+                raise RuntimeError(f"{proc.args[1]} ended without a report (exit {proc.poll()})")
+            return json.loads(line)
+    raise TimeoutError(f"{proc.args[1]}: no report within {timeout} s")
 
 
 def stop(procs) -> None:
@@ -55,6 +123,22 @@ def stop(procs) -> None:
             p.wait(timeout=10)
         except subprocess.TimeoutExpired:
             p.kill()
+            p.wait()
+
+
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process so far, seconds (all its threads)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def box_cpu() -> tuple[int, int]:
+    """(busy, total) jiffies of the whole machine, all cores (/proc/stat)."""
+    with open("/proc/stat") as f:
+        values = [int(v) for v in f.readline().split()[1:]]
+    idle = values[3] + values[4]
+    return sum(values) - idle, sum(values)
 
 
 class Client:
@@ -62,168 +146,331 @@ class Client:
         self.s = ctx.socket(zmq.REQ)
         self.s.setsockopt(zmq.LINGER, 0)
         self.s.connect(endpoint)
+        self.n = 0
 
     def call(self, cmd, timeout=60, **args):
-        self.s.send(protocol.encode_request(protocol.Request(1, cmd, args)))
+        self.n += 1
+        self.s.send(protocol.encode_request(protocol.Request(self.n, cmd, args)))
         if not self.s.poll(timeout * 1000):
             raise TimeoutError(cmd)
         r = protocol.decode_reply(self.s.recv())
         if not r.ok:
             raise RuntimeError(f"{cmd}: {r.error.code} {r.error.message}")
-        return r.result
+        return _plain(r.result)
+
+    def close(self):
+        self.s.close(0)
 
 
-def server(ctx, rate=60):
+def _plain(value):
+    """protocol's read-only maps and tuples to dicts and lists (for JSON output)."""
+    if hasattr(value, "items"):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def server(ctx, rate=TICK_RATE):
     pub, cmd = f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}"
     proc = start("server", "--bind-pub", pub, "--bind-cmd", cmd, "--rate", str(rate))
     client = Client(ctx, cmd)
-    client.call("ping")
+    client.call("ping")  # answered once the server has loaded its kernels
     return proc, pub, client
 
 
-def viewers(ctx, pub, n):
-    socks = []
-    for _ in range(n):
-        s = ctx.socket(zmq.SUB)
-        s.setsockopt(zmq.SUBSCRIBE, b"posture/")
-        s.setsockopt(zmq.RCVHWM, 100)
-        s.connect(pub)
-        socks.append(s)
-    return socks
+def ball_centre(i: int) -> list[float]:
+    """World centre of actor i's ball: where the sim glove's palm goes in the grasp."""
+    return (base_pose([0.0, SPACING_M * i, 0.0], 0.0) @ np.append(OBJECT_POSITION, 1.0))[:3].tolist()
 
 
-def drain(socks, seconds, on_message=None):
-    poller = zmq.Poller()
-    for s in socks:
-        poller.register(s, zmq.POLLIN)
-    end = time.monotonic() + seconds
-    counts = [0] * len(socks)
-    while time.monotonic() < end:
-        for s, _ in poller.poll(50):
-            i = socks.index(s)
-            while True:
-                try:
-                    frames = s.recv_multipart(zmq.NOBLOCK)
-                except zmq.Again:
-                    break
-                counts[i] += 1
-                if on_message is not None and i == 0:
-                    on_message(frames, time.time_ns())
-    return counts
+def pct(values, scale=1.0) -> dict:
+    a = np.asarray(values, dtype=float) * scale
+    if not a.size:
+        return {"median": None, "p99": None}
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))}
 
 
-def latency(ctx, seconds):
+# -- 1. latency ------------------------------------------------------------------------
+
+
+def latency(ctx, seconds: float) -> dict:
     proc, pub, c = server(ctx)
     glove_ep = f"tcp://127.0.0.1:{free_port()}"
     glove = start("glove", "--device", "sim:?rate=120", "--name", "g0", "--bind", glove_ep)
     procs = [proc, glove]
+    socks = []
     try:
         c.call("add_actor", name="a0")
+        c.call("add_object", name="b0", shape="sphere", params={"radius": BALL_RADIUS_M}, position=ball_centre(0))
         c.call("attach_glove", actor="a0", side="right", glove="g0", endpoint=glove_ep)
-        lat = []
-
-        def on(frames, now):
-            msg = protocol.decode(frames)
-            if msg.source is not None:
-                lat.append((now - msg.source.t_capture_ns) / 1e6)
-
-        drain(viewers(ctx, pub, 1), 1.0)  # warm-up: compile, connect
-        drain(viewers(ctx, pub, 1), seconds, on)
-        return np.array(lat)
+        post = ctx.socket(zmq.SUB)
+        post.setsockopt(zmq.SUBSCRIBE, b"posture/")
+        post.connect(pub)
+        hand = ctx.socket(zmq.SUB)  # the daemon's own frames, for t_send_ns
+        hand.setsockopt(zmq.SUBSCRIBE, b"hand/")
+        hand.connect(glove_ep)
+        socks = [post, hand]
+        poller = zmq.Poller()
+        poller.register(post, zmq.POLLIN)
+        poller.register(hand, zmq.POLLIN)
+        sends: dict[int, tuple[int, int]] = {}
+        rows = []  # (capture->receipt, capture->send, send->t_ns, t_ns->receipt) ns
+        t_start = time.monotonic() + 1.0  # warm-up: connections, first frames
+        end = t_start + seconds
+        while time.monotonic() < end:
+            for s, _ in poller.poll(50):
+                while True:
+                    try:
+                        frames = s.recv_multipart(zmq.NOBLOCK)
+                    except zmq.Again:
+                        break
+                    now = time.time_ns()
+                    msg = protocol.decode(frames)
+                    if s is hand:
+                        sends[msg.seq] = (msg.t_capture_ns, msg.t_send_ns)
+                        continue
+                    if msg.source is None or time.monotonic() < t_start:
+                        continue
+                    cap = msg.source.t_capture_ns
+                    send = sends.pop(msg.source.seq, (cap, None))[1]
+                    rows.append((now - cap, None if send is None else send - cap,
+                                 None if send is None else msg.t_ns - send, now - msg.t_ns))
+            if len(sends) > 1000:  # frames the server never turned into a posture
+                for k in sorted(sends)[:-100]:
+                    del sends[k]
+        stats = c.call("stats")
+        total = [r[0] for r in rows]
+        matched = [r for r in rows if r[1] is not None]
+        return {"frames": len(rows), "latency_ms": pct(total, 1e-6),
+                "breakdown_ms": {"daemon_capture_to_send": pct([r[1] for r in matched], 1e-6),
+                                 "send_to_posture_stamp": pct([r[2] for r in matched], 1e-6),
+                                 "posture_stamp_to_receipt": pct([r[3] for r in matched], 1e-6),
+                                 "frames_matched": len(matched)},
+                "server": {"frames_in": stats["frames_in"], "drops": stats["drops"],
+                           "latency_capture_to_publish_ms": stats["latency_capture_to_publish_ms"]}}
     finally:
+        for s in socks:
+            s.close(0)
+        c.close()
         stop(procs)
 
 
-def glove_capacity(ctx, n, seconds, n_viewers=16):
+# -- measurement window shared by parts 2 and 3 -----------------------------------------
+
+
+def measure_window(c: Client, procs: dict[str, subprocess.Popen], signalled, seconds: float) -> dict:
+    """Stats and CPU over one window of ``seconds``: ``signalled`` helper processes get
+    SIGUSR1 at its start and SIGUSR2 at its end."""
+    s0 = c.call("stats")
+    cpu0 = {k: cpu_seconds(p.pid) for k, p in procs.items()}
+    box0 = box_cpu()
+    t0 = time.monotonic()
+    for p in signalled:
+        p.send_signal(signal.SIGUSR1)
+    time.sleep(seconds)
+    for p in signalled:
+        p.send_signal(signal.SIGUSR2)
+    wall = time.monotonic() - t0
+    cpu1 = {k: cpu_seconds(p.pid) for k, p in procs.items()}
+    box1 = box_cpu()
+    s1 = c.call("stats")
+    span = s1["uptime_s"] - s0["uptime_s"]  # the server's own clock between the two replies
+    drops = {k: v - s0["drops"].get(k, 0) for k, v in s1["drops"].items() if v - s0["drops"].get(k, 0)}
+    return {
+        "server": {
+            "span_s": span,
+            "tick_rate_hz": (s1["ticks"] - s0["ticks"]) / span,
+            "ticks_skipped": s1["ticks_skipped"] - s0["ticks_skipped"],
+            "tick_ms_mean": s1["tick_ms_mean"],
+            "frames_in_per_s": (s1["frames_in"] - s0["frames_in"]) / span,
+            "postures_out_per_s": (s1["postures_out"] - s0["postures_out"]) / span,
+            "messages_out_per_s": (s1["messages_out"] - s0["messages_out"]) / span,
+            "drops": drops,
+            "latency_capture_to_publish_ms": s1["latency_capture_to_publish_ms"],
+            "stale_gloves": sorted(n for n, g in s1.get("gloves", {}).items() if g.get("stale")),
+        },
+        "cpu_per_s": {k: (cpu1[k] - cpu0[k]) / wall for k in cpu0},
+        "box_busy": (box1[0] - box0[0]) / max(1, box1[1] - box0[1]),
+        "wall_s": wall,
+    }
+
+
+# -- 2. glove-driven actors ---------------------------------------------------------------
+
+
+def glove_capacity(ctx, n: int, seconds: float, warmup: float, n_viewers: int, burst: bool) -> dict:
+    proc, pub, c = server(ctx)
+    bound = 30.0 + warmup + seconds + 0.05 * n  # hard bound on the generator's run
+    gen = start_helper("_e2e_gloves.py", "--gloves", str(n), "--rate", str(GLOVE_RATE), "--seconds", str(bound),
+                       *(["--burst"] if burst else []))
+    procs = [proc, gen]
+    view = None
+    try:
+        endpoints = read_json_line(gen)["endpoints"]
+        for i in range(n):
+            c.call("add_actor", name=f"a{i}", position=[0.0, SPACING_M * i, 0.0])
+            c.call("add_object", name=f"b{i}", shape="sphere", params={"radius": BALL_RADIUS_M},
+                   position=ball_centre(i))
+            c.call("attach_glove", actor=f"a{i}", side="right", glove=f"g{i}", endpoint=endpoints[f"g{i}"])
+        view = start_helper("_e2e_viewers.py", "--pub", pub, "--viewers", str(n_viewers),
+                            "--seconds", str(bound))
+        procs.append(view)
+        read_json_line(view)
+        time.sleep(warmup)
+        w = measure_window(c, {"server": proc, "generator": gen, "viewers": view}, [gen, view], seconds)
+        viewers = read_json_line(view)
+        gen.send_signal(signal.SIGTERM)
+        g = read_json_line(gen)
+    finally:
+        c.close()
+        stop(procs)
+    window = viewers["window_s"] or seconds
+    expected = n * GLOVE_RATE
+    per_viewer = [s / window / expected for s in viewers["sourced"]]
+    gw = g["window"] or {}
+    lag = gw.get("lag_ms", {})
+    gen_ok = bool(gw) and gw["frames_sent"] >= 0.97 * gw["frames_due"] and (lag.get("p99") or 0) <= 1e3 / GLOVE_RATE
+    kept = min(per_viewer) if per_viewer else 0.0
+    return {"actors": n, "kept": kept, "kept_max": max(per_viewer, default=0.0),
+            "verdict": "ok" if gen_ok and kept >= KEEP else ("invalid" if not gen_ok else "short"),
+            "generator": {"schedule": g["schedule"], "window": gw,
+                          "sent_per_s": gw.get("frames_sent", 0) / max(gw.get("seconds", 1), 1e-9)},
+            "viewer0": viewers["viewer0"], "events": viewers["events"], "stale_gloves_events": viewers["stale_gloves"],
+            "postures_per_viewer_per_s": [p / window for p in viewers["postures"]], **w}
+
+
+# -- 3. scripted actors -------------------------------------------------------------------
+
+
+def scripted_scenario(n: int, span: float, cycle: float = 3.0) -> str:
+    """TOML of a scenario: n actors, a ball each, grasp / release every ``cycle`` s for
+    ``span`` s, actor i starting ``i / n`` of a cycle late."""
+    lines = ['name = "e2e scripted"', f"duration = {span + cycle:.3f}"]
+    for i in range(n):
+        lines += ["[[actors]]", f'name = "a{i}"', f"position = [0.0, {SPACING_M * i:.3f}, 0.0]"]
+    for i in range(n):
+        x, y, z = ball_centre(i)
+        lines += ["[[objects]]", f'name = "b{i}"', 'shape = "sphere"', f"params = {{ radius = {BALL_RADIUS_M} }}",
+                  f"position = [{x:.4f}, {y:.4f}, {z:.4f}]"]
+    entries = []
+    for i in range(n):
+        t = 0.2 + cycle * i / n
+        while t < span:
+            entries.append((t, i, f'cmd = "grasp"\nactor = "a{i}"\nobject = "b{i}"\nhands = "right"\nduration = 1.0'))
+            entries.append((t + 2.0, i, f'cmd = "release"\nactor = "a{i}"\nobject = "b{i}"\nduration = 0.5'))
+            t += cycle
+    for t, _, body in sorted(entries, key=lambda e: (e[0], e[1])):
+        lines += ["[[timeline]]", f"at = {t:.4f}", body]
+    return "\n".join(lines) + "\n"
+
+
+def scripted_capacity(ctx, n: int, seconds: float, warmup: float, n_viewers: int) -> dict:
     proc, pub, c = server(ctx)
     procs = [proc]
     try:
-        for i in range(n):
-            ep = f"tcp://127.0.0.1:{free_port()}"
-            procs.append(start("glove", "--device", "sim:?rate=120", "--name", f"g{i}", "--bind", ep))
-            c.call("add_actor", name=f"a{i}", position=[0.0, 1.5 * i, 0.0])
-            c.call("attach_glove", actor=f"a{i}", side="right", glove=f"g{i}", endpoint=ep)
-        socks = viewers(ctx, pub, n_viewers)
-        drain(socks, 1.5)
-        sourced = [0]
-
-        def on(frames, now):
-            if protocol.decode(frames).source is not None:
-                sourced[0] += 1
-
-        drain(socks, seconds, on)
-        return sourced[0] / seconds / (120.0 * n)
+        span = warmup + seconds + 5.0
+        view = start_helper("_e2e_viewers.py", "--pub", pub, "--viewers", str(n_viewers),
+                            "--seconds", str(30.0 + span))
+        procs.append(view)
+        read_json_line(view)
+        c.call("run_scenario", scenario=scripted_scenario(n, span), filename="e2e-scripted")
+        time.sleep(warmup)
+        w = measure_window(c, {"server": proc, "viewers": view}, [view], seconds)
+        viewers = read_json_line(view)
     finally:
+        c.close()
         stop(procs)
+    window = viewers["window_s"] or seconds
+    per_viewer = [p / window for p in viewers["postures"]]
+    kept = min(per_viewer) / (n * TICK_RATE) if per_viewer else 0.0
+    tick = w["server"]["tick_rate_hz"]
+    return {"actors": n, "tick_rate_hz": tick, "kept": kept,
+            "verdict": "ok" if tick >= 0.9 * TICK_RATE and kept >= KEEP else "short",
+            "events": viewers["events"], "postures_per_viewer_per_s": per_viewer, **w}
 
 
-def scripted_capacity(ctx, n, seconds, n_viewers=16):
-    proc, pub, c = server(ctx)
-    try:
-        for i in range(n):
-            c.call("add_actor", name=f"a{i}", position=[0.0, 1.5 * i, 0.0])
-            c.call("add_object", name=f"o{i}", shape="sphere", params={"radius": 0.03},
-                   pose=[[1, 0, 0, 0.4], [0, 1, 0, 1.5 * i - 0.18], [0, 0, 1, 1.0], [0, 0, 0, 1]])
-            c.call("grasp", actor=f"a{i}", object=f"o{i}", duration=1.0)
-        socks = viewers(ctx, pub, n_viewers)
-        drain(socks, 2.0)
-        before = c.call("stats")
-        t0 = time.monotonic()
-        drain(socks, seconds)
-        after = c.call("stats")
-        return (after["ticks"] - before["ticks"]) / (time.monotonic() - t0)
-    finally:
-        stop([proc])
-
-
-def largest(test, candidates, ok):
+def largest(test, candidates) -> tuple[int, list[dict], bool]:
+    """(largest passing N, every run's result, whether a run was invalid)."""
     best, trail = 0, []
     for n in candidates:
-        value = test(n)
-        trail.append((n, value))
-        if not ok(value):
-            break
+        log(f"  N = {n} ...")
+        r = test(n)
+        trail.append(r)
+        log("    " + summary_line(r))
+        if r["verdict"] != "ok":
+            return best, trail, r["verdict"] == "invalid"
         best = n
-    return best, trail
+    return best, trail, False
+
+
+def summary_line(r: dict) -> str:
+    s, cpu = r["server"], r["cpu_per_s"]
+    parts = [f"N={r['actors']:>2} {r['verdict']:<7} kept {r['kept']:.3f}"]
+    if "generator" in r:
+        lag = r["generator"]["window"].get("lag_ms", {})
+        parts.append(f"gen {r['generator']['sent_per_s']:.0f}/s lag p99 {lag.get('p99') or 0:.2f} ms")
+        parts.append(f"frames_in {s['frames_in_per_s']:.0f}/s")
+    lat = s["latency_capture_to_publish_ms"]
+    parts += [f"tick {s['tick_rate_hz']:.1f} Hz", f"postures_out {s['postures_out_per_s']:.0f}/s",
+              f"drops {s['drops'] or 0}",
+              f"cap->pub p50 {lat.get('p50', float('nan')):.2f} p99 {lat.get('p99', float('nan')):.2f} ms",
+              "cpu " + " ".join(f"{k} {v:.2f}" for k, v in cpu.items()), f"box {r['box_busy']:.0%}"]
+    return "; ".join(parts)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=6.0)
+    ap.add_argument("--seconds", type=float, default=6.0, help="latency run and each capacity window, seconds")
+    ap.add_argument("--warmup", type=float, default=2.0, help="seconds before each capacity window")
     ap.add_argument("--quick", action="store_true", help="latency only")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--max-actors", type=int, default=64)
+    ap.add_argument("--viewers", type=int, default=16)
+    ap.add_argument("--burst", action="store_true", help="generator sends all gloves' frames of an instant together")
     args = ap.parse_args()
     ctx = zmq.Context()
+    log("latency: real daemon -> server -> subscriber")
     lat = latency(ctx, args.seconds)
-    out = {"machine": machine(), "load": load_average(), "latency_frames": int(lat.size),
-           "latency_ms": {"median": float(np.median(lat)) if lat.size else None,
-                          "p99": float(np.percentile(lat, 99)) if lat.size else None}}
+    out = {"machine": machine(), "load": load_average(), "latency": lat}
     if not args.quick:
-        g_best, g_trail = largest(lambda n: glove_capacity(ctx, n, args.seconds / 2), (1, 2, 4, 8, 16, 32),
-                                  lambda v: v >= 0.9)
-        s_best, s_trail = largest(lambda n: scripted_capacity(ctx, n, args.seconds / 2), (1, 4, 8, 16, 32, 64),
-                                  lambda v: v >= 54)
-        out.update({"glove_actors_120hz": g_best, "glove_trail": g_trail,
+        log(f"glove-driven actors at {GLOVE_RATE:.0f} Hz, {args.viewers} viewers")
+        g_best, g_trail, g_invalid = largest(
+            lambda n: glove_capacity(ctx, n, args.seconds, args.warmup, args.viewers, args.burst),
+            [n for n in GLOVE_COUNTS if n <= args.max_actors])
+        log(f"scripted actors at {TICK_RATE:.0f} Hz, {args.viewers} viewers")
+        s_best, s_trail, _ = largest(lambda n: scripted_capacity(ctx, n, args.seconds, args.warmup, args.viewers),
+                                     [n for n in SCRIPTED_COUNTS if n <= args.max_actors])
+        out.update({"glove_actors_120hz": g_best, "glove_run_invalid": g_invalid, "glove_trail": g_trail,
                     "scripted_actors_60hz": s_best, "scripted_trail": s_trail})
     ctx.destroy(0)
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    m = out["latency_ms"]
-    rows = [["latency median (ms)", f"{m['median']:.2f}" if m["median"] is not None else "-", "<= 1",
-             verdict(m["median"] or 1e9, 1.0, higher_is_better=False)],
-            ["latency p99 (ms)", f"{m['p99']:.2f}" if m["p99"] is not None else "-", "<= 5",
-             verdict(m["p99"] or 1e9, 5.0, higher_is_better=False)]]
+    m = lat["latency_ms"]
+    rows = [["latency median (ms)", m["median"] if m["median"] is not None else "-", "<= 1",
+             verdict(m["median"] if m["median"] is not None else float("nan"), 1.0, higher_is_better=False)],
+            ["latency p99 (ms)", m["p99"] if m["p99"] is not None else "-", "<= 5",
+             verdict(m["p99"] if m["p99"] is not None else float("nan"), 5.0, higher_is_better=False)]]
     if not args.quick:
-        rows += [["glove-driven actors at 120 Hz, 16 viewers", out["glove_actors_120hz"], ">= 32",
+        note = " (generator fell behind: INVALID above)" if out["glove_run_invalid"] else ""
+        rows += [[f"glove-driven actors at 120 Hz, {args.viewers} viewers{note}", out["glove_actors_120hz"], ">= 32",
                   verdict(out["glove_actors_120hz"], 32, higher_is_better=True)],
-                 ["scripted actors at 60 Hz, 16 viewers", out["scripted_actors_60hz"], ">= 64",
+                 [f"scripted actors at 60 Hz, {args.viewers} viewers", out["scripted_actors_60hz"], ">= 64",
                   verdict(out["scripted_actors_60hz"], 64, higher_is_better=True)]]
-    print(f"# end to end, {machine()}, load {load_average():.1f}, {out['latency_frames']} frames")
+    print(f"# end to end, {machine()}, load {load_average():.1f}, {lat['frames']} latency frames")
     print(format_table(["figure", "value", "target", ""], rows))
+    b = lat["breakdown_ms"]
+    print("latency breakdown (median / p99 ms): " + ", ".join(
+        f"{k} {v['median']:.3f} / {v['p99']:.3f}" for k, v in b.items()
+        if isinstance(v, dict) and v["median"] is not None) + f" ({b['frames_matched']} frames matched)")
     if not args.quick:
-        print("glove trail (actors, fraction of 120 Hz kept):", out["glove_trail"])
-        print("scripted trail (actors, tick Hz):", out["scripted_trail"])
+        print("glove-driven runs:")
+        for r in out["glove_trail"]:
+            print("  " + summary_line(r))
+        print("scripted runs:")
+        for r in out["scripted_trail"]:
+            print("  " + summary_line(r))
     return 0
 
 
