@@ -416,6 +416,13 @@ def summary_line(r: dict) -> str:
               f"drops {s['drops'] or 0}",
               f"cap->pub p50 {lat.get('p50', float('nan')):.2f} p99 {lat.get('p99', float('nan')):.2f} ms",
               "cpu " + " ".join(f"{k} {v:.2f}" for k, v in cpu.items()), f"box {r['box_busy']:.0%}"]
+    if "viewer0" in r:
+        v0 = r["viewer0"]
+        lat = v0["latency_capture_ms"]
+        parts.append(f"viewer 0: capture->receipt p50 {lat['median'] or float('nan'):.2f} "
+                     f"p99 {lat['p99'] or float('nan'):.2f} ms, glove frames never posted {v0['source_seq_gaps']}, "
+                     f"right hand {v0['right_hand_phases']}")
+    parts.append(f"events {r['events']}")
     return "; ".join(parts)
 
 
