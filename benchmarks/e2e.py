@@ -214,8 +214,8 @@ def latency(ctx, seconds: float) -> dict:
         poller = zmq.Poller()
         poller.register(post, zmq.POLLIN)
         poller.register(hand, zmq.POLLIN)
-        sends: dict[int, tuple[int, int]] = {}
-        rows = []  # (capture->receipt, capture->send, send->t_ns, t_ns->receipt) ns
+        sends: dict[int, int] = {}  # seq -> t_send_ns, from the daemon's own stream
+        rows = []  # (seq, capture->receipt, posture t_ns - capture, receipt - t_ns) ns
         t_start = time.monotonic() + 1.0  # warm-up: connections, first frames
         end = t_start + seconds
         while time.monotonic() < end:
@@ -228,24 +228,18 @@ def latency(ctx, seconds: float) -> dict:
                     now = time.time_ns()
                     msg = protocol.decode(frames)
                     if s is hand:
-                        sends[msg.seq] = (msg.t_capture_ns, msg.t_send_ns)
-                        continue
-                    if msg.source is None or time.monotonic() < t_start:
-                        continue
-                    cap = msg.source.t_capture_ns
-                    send = sends.pop(msg.source.seq, (cap, None))[1]
-                    rows.append((now - cap, None if send is None else send - cap,
-                                 None if send is None else msg.t_ns - send, now - msg.t_ns))
-            if len(sends) > 1000:  # frames the server never turned into a posture
-                for k in sorted(sends)[:-100]:
-                    del sends[k]
+                        sends[msg.seq] = msg.t_send_ns - msg.t_capture_ns
+                    elif msg.source is not None and time.monotonic() >= t_start:
+                        cap = msg.source.t_capture_ns
+                        rows.append((msg.source.seq, now - cap, msg.t_ns - cap, now - msg.t_ns))
+        # matched afterwards: a posture may be read before its hand frame
+        matched = [(sends[r[0]], r[2] - sends[r[0]], r[3]) for r in rows if r[0] in sends]
+        total = [r[1] for r in rows]
         stats = c.call("stats")
-        total = [r[0] for r in rows]
-        matched = [r for r in rows if r[1] is not None]
         return {"frames": len(rows), "latency_ms": pct(total, 1e-6),
-                "breakdown_ms": {"daemon_capture_to_send": pct([r[1] for r in matched], 1e-6),
-                                 "send_to_posture_stamp": pct([r[2] for r in matched], 1e-6),
-                                 "posture_stamp_to_receipt": pct([r[3] for r in matched], 1e-6),
+                "breakdown_ms": {"daemon_capture_to_send": pct([m[0] for m in matched], 1e-6),
+                                 "send_to_posture_stamp": pct([m[1] for m in matched], 1e-6),
+                                 "posture_stamp_to_receipt": pct([m[2] for m in matched], 1e-6),
                                  "frames_matched": len(matched)},
                 "server": {"frames_in": stats["frames_in"], "drops": stats["drops"],
                            "latency_capture_to_publish_ms": stats["latency_capture_to_publish_ms"]}}
