@@ -22,10 +22,12 @@ viewers of 6,000 postures/s take ~0.4 core) only viewer 0 decodes.
   a sourced one. Viewer 0 also decodes one unsourced posture in 16 and reports how often
   the byte test and the decoded ``source`` disagree (``cheap_check_mismatch``, 0
   expected): the shortcut is checked on the real stream.
-- Viewers 1.. are drained every ``--batch-ms`` (2 ms) without a poll. Each message is
-  read as two ``recv(NOBLOCK)`` calls (topic, payload): measured here at ~1.3 µs a
-  message against ~3.5 µs for ``recv_multipart`` and ~5.8 µs for
-  ``recv_multipart(copy=False)`` (for 2.7 kB messages a copy is cheaper than a Frame).
+- Viewers 1.. are drained every ``--batch-ms`` (2 ms), after one ``poll(0)`` of them
+  all (a ``recv`` on an empty socket raises ``zmq.Again``, ~3.5 µs). Each message is
+  read by two ``recv_into(NOBLOCK)`` calls (topic, payload) into preallocated buffers:
+  on 2.7 kB postures, measured here at ~1.8 µs a message against ~2.4 µs for two
+  ``recv``, ~6 µs for ``recv_multipart`` and ~8 µs for ``recv_multipart(copy=False)``
+  (at this size a copy is cheaper than a zmq.Frame).
 
 Protocol with ``e2e.py``: prints ``{"ready": true}`` once the sockets exist; SIGUSR1
 starts the measurement window, SIGUSR2 ends it and makes it print its report (one JSON
@@ -62,6 +64,12 @@ def sourced(payload: bytes) -> bool:
     """True when the posture payload's ``source`` is not nil (cheap: a byte search)."""
     at = payload.rfind(_KEY)
     return at >= 0 and payload[at + len(_KEY)] != _NIL
+
+
+def sourced_in(buf: bytearray, size: int) -> bool:
+    """:func:`sourced` for a payload of ``size`` bytes received into ``buf``."""
+    at = buf.rfind(_KEY, 0, min(size, len(buf)))
+    return 0 <= at < size - len(_KEY) and buf[at + len(_KEY)] != _NIL
 
 
 def main() -> int:
@@ -129,6 +137,8 @@ def main() -> int:
     end = time.monotonic() + args.seconds
     recv, decode, again, clock, wall = zmq.NOBLOCK, protocol.decode, zmq.Again, time.monotonic, time.time_ns
     batch = args.batch_ms / 1000.0
+    # viewers 1.. read into these (recv_into: no bytes object allocated per message)
+    topic_buf, payload_buf = bytearray(256), bytearray(protocol.DEFAULT_MAX_SIZE)
     next_batch = clock() + batch
     unsourced_seen = 0
     mismatch = 0
@@ -201,16 +211,16 @@ def main() -> int:
         next_batch = clock() + batch
         for s, _ in others.poll(0):  # the other viewers: count, and the byte test for a source
             i = index[s]
-            r = s.recv
+            r = s.recv_into
             n = m = 0
             while True:
                 try:
-                    r(recv)
-                    payload = r(recv)
+                    r(topic_buf, flags=recv)
+                    size = r(payload_buf, flags=recv)
                 except again:
                     break
                 n += 1
-                if sourced(payload):
+                if sourced_in(payload_buf, size):
                     m += 1
             if on:
                 total[i] += n

@@ -1,7 +1,7 @@
 """End to end over loopback: glove capture to a subscriber's receipt, and capacity.
 
     python benchmarks/e2e.py [--seconds 6] [--warmup 2] [--json] [--quick]
-                             [--max-actors 64] [--viewers 16] [--burst]
+                             [--max-actors 64] [--viewers 16] [--burst] [--ceiling]
 
 1. Latency: a real glove daemon (``prehension glove --device sim:?rate=120``) drives one
    actor's right hand on a real ``prehension server``; a subscriber measures ``now -
@@ -38,8 +38,13 @@
 Per N it prints the kept fraction, the server's ``stats`` over the window (frames in,
 postures out, drops, tick rate, capture-to-publish latency), the generator's lag,
 the CPU used in the window by the server, the generator and the viewers (CPU seconds
-per second, from /proc/<pid>/stat: 1.0 = one core saturated) and the whole box's CPU
-busy fraction. Every process is real and on 127.0.0.1; every loop is bounded in time.
+per second, from /proc/<pid>/stat: 1.0 = one core saturated), by everything else
+("others": the box's busy cores from /proc/stat minus ours; other sessions' work shows
+here) and the whole box's CPU busy fraction. ``--ceiling`` also runs part 2 against ``_e2e_relay.py``, a stand-in server that turns
+each glove frame into a pre-built posture with no motion work: the largest N it passes
+is the harness's own ceiling on this box (generator + viewers + a trivial server).
+
+Every process is real and on 127.0.0.1; every loop is bounded in time.
 Exit status 0 whatever the figures (MISS is printed; benchmarks/README.md).
 """
 
@@ -171,9 +176,15 @@ def _plain(value):
     return value
 
 
-def server(ctx, rate=TICK_RATE):
+def server(ctx, rate=TICK_RATE, relay=False):
+    """A real ``prehension server`` (or, with ``relay``, the no-op ``_e2e_relay.py``)."""
     pub, cmd = f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}"
-    proc = start("server", "--bind-pub", pub, "--bind-cmd", cmd, "--rate", str(rate))
+    if relay:
+        proc = subprocess.Popen([sys.executable, str(HERE / "_e2e_relay.py"), "--bind-pub", pub, "--bind-cmd", cmd,
+                                 "--rate", str(rate)], env=ENV, cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+    else:
+        proc = start("server", "--bind-pub", pub, "--bind-cmd", cmd, "--rate", str(rate))
     client = Client(ctx, cmd)
     client.call("ping")  # answered once the server has loaded its kernels
     return proc, pub, client
@@ -269,6 +280,8 @@ def measure_window(c: Client, procs: dict[str, subprocess.Popen], signalled, sec
     cpu1 = {k: cpu_seconds(p.pid) for k, p in procs.items()}
     box1 = box_cpu()
     s1 = c.call("stats")
+    cpu = {k: (cpu1[k] - cpu0[k]) / wall for k in cpu0}
+    busy = (box1[0] - box0[0]) / max(1, box1[1] - box0[1])
     span = s1["uptime_s"] - s0["uptime_s"]  # the server's own clock between the two replies
     drops = {k: v - s0["drops"].get(k, 0) for k, v in s1["drops"].items() if v - s0["drops"].get(k, 0)}
     return {
@@ -284,8 +297,11 @@ def measure_window(c: Client, procs: dict[str, subprocess.Popen], signalled, sec
             "latency_capture_to_publish_ms": s1["latency_capture_to_publish_ms"],
             "stale_gloves": sorted(n for n, g in s1.get("gloves", {}).items() if g.get("stale")),
         },
-        "cpu_per_s": {k: (cpu1[k] - cpu0[k]) / wall for k in cpu0},
-        "box_busy": (box1[0] - box0[0]) / max(1, box1[1] - box0[1]),
+        "cpu_per_s": cpu,
+        "box_busy": busy,
+        # cores used by everything else on the box (other sessions, the kernel's own
+        # work not charged to our processes): a large value means the figures had company
+        "other_cpu": busy * (os.cpu_count() or 1) - sum(cpu.values()),
         "wall_s": wall,
     }
 
@@ -293,8 +309,9 @@ def measure_window(c: Client, procs: dict[str, subprocess.Popen], signalled, sec
 # -- 2. glove-driven actors ---------------------------------------------------------------
 
 
-def glove_capacity(ctx, n: int, seconds: float, warmup: float, n_viewers: int, burst: bool) -> dict:
-    proc, pub, c = server(ctx)
+def glove_capacity(ctx, n: int, seconds: float, warmup: float, n_viewers: int, burst: bool,
+                   relay: bool = False) -> dict:
+    proc, pub, c = server(ctx, relay=relay)
     bound = 30.0 + warmup + seconds + 0.05 * n  # hard bound on the generator's run
     gen = start_helper("_e2e_gloves.py", "--gloves", str(n), "--rate", str(GLOVE_RATE), "--seconds", str(bound),
                        *(["--burst"] if burst else []))
@@ -409,7 +426,8 @@ def summary_line(r: dict) -> str:
     parts += [f"tick {s['tick_rate_hz']:.1f} Hz", f"postures_out {s['postures_out_per_s']:.0f}/s",
               f"drops {s['drops'] or 0}",
               f"cap->pub p50 {lat.get('p50', float('nan')):.2f} p99 {lat.get('p99', float('nan')):.2f} ms",
-              "cpu " + " ".join(f"{k} {v:.2f}" for k, v in cpu.items()), f"box {r['box_busy']:.0%}"]
+              "cpu " + " ".join(f"{k} {v:.2f}" for k, v in cpu.items()) + f" others {r['other_cpu']:.2f}",
+              f"box {r['box_busy']:.0%}"]
     if "viewer0" in r:
         v0 = r["viewer0"]
         lat = v0["latency_capture_ms"]
@@ -429,6 +447,8 @@ def main() -> int:
     ap.add_argument("--max-actors", type=int, default=64)
     ap.add_argument("--viewers", type=int, default=16)
     ap.add_argument("--burst", action="store_true", help="generator sends all gloves' frames of an instant together")
+    ap.add_argument("--ceiling", action="store_true",
+                    help="also run part 2 against _e2e_relay.py (no motion work): the harness's own ceiling")
     args = ap.parse_args()
     ctx = zmq.Context()
     log("latency: real daemon -> server -> subscriber")
@@ -444,6 +464,13 @@ def main() -> int:
                                      [n for n in SCRIPTED_COUNTS if n <= args.max_actors])
         out.update({"glove_actors_120hz": g_best, "glove_run_invalid": g_invalid, "glove_trail": g_trail,
                     "scripted_actors_60hz": s_best, "scripted_trail": s_trail})
+    if args.ceiling:
+        log(f"harness ceiling: glove-driven part against the no-op relay, {args.viewers} viewers")
+        c_best, c_trail, c_invalid = largest(
+            lambda n: glove_capacity(ctx, n, args.seconds, args.warmup, args.viewers, args.burst, relay=True),
+            [n for n in GLOVE_COUNTS if n <= args.max_actors])
+        out.update({"ceiling_glove_actors_120hz": c_best, "ceiling_run_invalid": c_invalid,
+                    "ceiling_trail": c_trail})
     ctx.destroy(0)
     if args.json:
         print(json.dumps(out, indent=2))
@@ -471,6 +498,11 @@ def main() -> int:
             print("  " + summary_line(r))
         print("scripted runs:")
         for r in out["scripted_trail"]:
+            print("  " + summary_line(r))
+    if args.ceiling:
+        print(f"harness ceiling (no-op relay instead of the server): {out['ceiling_glove_actors_120hz']} glove-driven "
+              f"actors at 120 Hz{' (generator fell behind)' if out['ceiling_run_invalid'] else ''}")
+        for r in out["ceiling_trail"]:
             print("  " + summary_line(r))
     return 0
 
