@@ -23,8 +23,10 @@
    are one process (``_e2e_viewers.py``: 16 SUB sockets on ``posture/``). After
    ``--warmup`` s, over a window of ``--seconds``: N passes when the slowest viewer
    gets >= 90 % of N x 120 sourced postures a second and the generator itself kept up
-   (>= 97 % of its frames sent, p99 lag <= one period; else the run is INVALID: the
-   harness, not the server, was short). Target: >= 32.
+   (>= 97 % of its frames sent, p99 lag <= one period; else the run is ``invalid``: the
+   harness, not the server, was short). A short run whose viewer 0 gets postures more
+   than 5 ms (median) after the server stamped them is ``behind``: the viewer process
+   was starved, the figure says nothing about the server. Target: >= 32.
 3. Scripted actors at 60 Hz, 16 viewers: for N in 1, 4, 8, 16, 32, 48, 64, N actors
    with a ball each, and a ``run_scenario`` timeline in which every actor grasps its
    ball (reach 1 s, then the fingers close until contact: ``hands = "right"``),
@@ -79,6 +81,8 @@ BALL_RADIUS_M = 0.04
 GLOVE_COUNTS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
 SCRIPTED_COUNTS = (1, 4, 8, 16, 32, 48, 64)
 KEEP = 0.9  # fraction of the expected postures the slowest viewer must get
+#: viewer 0's median publish->receipt above this: the viewer process fell behind
+VIEWER_BEHIND_MS = 5.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
@@ -343,8 +347,14 @@ def glove_capacity(ctx, n: int, seconds: float, warmup: float, n_viewers: int, b
     lag = gw.get("lag_ms", {})
     gen_ok = bool(gw) and gw["frames_sent"] >= 0.97 * gw["frames_due"] and (lag.get("p99") or 0) <= 1e3 / GLOVE_RATE
     kept = min(per_viewer) if per_viewer else 0.0
-    return {"actors": n, "kept": kept, "kept_max": max(per_viewer, default=0.0),
-            "verdict": "ok" if gen_ok and kept >= KEEP else ("invalid" if not gen_ok else "short"),
+    # The server stamps t_ns just before it sends: a viewer 0 that gets postures long
+    # after their stamp is itself behind (its process starved), not the server.
+    behind = (viewers["viewer0"]["latency_publish_ms"]["median"] or 0.0) > VIEWER_BEHIND_MS
+    if kept >= KEEP and gen_ok:
+        verdict_ = "ok"
+    else:
+        verdict_ = "invalid" if not gen_ok else "behind" if behind else "short"
+    return {"actors": n, "kept": kept, "kept_max": max(per_viewer, default=0.0), "verdict": verdict_,
             "generator": {"schedule": g["schedule"], "window": gw,
                           "sent_per_s": gw.get("frames_sent", 0) / max(gw.get("seconds", 1), 1e-9)},
             "viewer0": viewers["viewer0"], "events": viewers["events"], "stale_gloves_events": viewers["stale_gloves"],
@@ -410,7 +420,7 @@ def largest(test, candidates) -> tuple[int, list[dict], bool]:
         trail.append(r)
         log("    " + summary_line(r))
         if r["verdict"] != "ok":
-            return best, trail, r["verdict"] == "invalid"
+            return best, trail, r["verdict"] in ("invalid", "behind")
         best = n
     return best, trail, False
 
@@ -431,8 +441,10 @@ def summary_line(r: dict) -> str:
     if "viewer0" in r:
         v0 = r["viewer0"]
         lat = v0["latency_capture_ms"]
+        hop = v0["latency_publish_ms"]
         parts.append(f"viewer 0: capture->receipt p50 {lat['median'] or float('nan'):.2f} "
-                     f"p99 {lat['p99'] or float('nan'):.2f} ms, glove frames never posted {v0['source_seq_gaps']}, "
+                     f"p99 {lat['p99'] or float('nan'):.2f} ms, stamp->receipt p50 {hop['median'] or float('nan'):.2f} ms, "
+                     f"glove frames never posted {v0['source_seq_gaps']}, "
                      f"right hand {v0['right_hand_phases']}")
     parts.append(f"events {r['events']}")
     return "; ".join(parts)
@@ -481,7 +493,7 @@ def main() -> int:
             ["latency p99 (ms)", m["p99"] if m["p99"] is not None else "-", "<= 5",
              verdict(m["p99"] if m["p99"] is not None else float("nan"), 5.0, higher_is_better=False)]]
     if not args.quick:
-        note = " (generator fell behind: INVALID above)" if out["glove_run_invalid"] else ""
+        note = " (last run INVALID: the harness fell behind)" if out["glove_run_invalid"] else ""
         rows += [[f"glove-driven actors at 120 Hz, {args.viewers} viewers{note}", out["glove_actors_120hz"], ">= 32",
                   verdict(out["glove_actors_120hz"], 32, higher_is_better=True)],
                  [f"scripted actors at 60 Hz, {args.viewers} viewers", out["scripted_actors_60hz"], ">= 64",
@@ -501,7 +513,7 @@ def main() -> int:
             print("  " + summary_line(r))
     if args.ceiling:
         print(f"harness ceiling (no-op relay instead of the server): {out['ceiling_glove_actors_120hz']} glove-driven "
-              f"actors at 120 Hz{' (generator fell behind)' if out['ceiling_run_invalid'] else ''}")
+              f"actors at 120 Hz{' (then the harness fell behind)' if out['ceiling_run_invalid'] else ''}")
         for r in out["ceiling_trail"]:
             print("  " + summary_line(r))
     return 0
