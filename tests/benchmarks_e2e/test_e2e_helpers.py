@@ -71,7 +71,7 @@ def test_generator_values_are_the_daemons(free_tcp_port):
 
 
 def test_generator_publishes_n_gloves_and_reports():
-    """N endpoints, N sessions, seq +1, each glove its own phase; the exit report
+    """N endpoints, N sessions, seq increasing, each glove its own phase; the exit report
     counts the window between SIGUSR1 and SIGUSR2."""
     proc = subprocess.Popen([sys.executable, str(BENCH / "_e2e_gloves.py"), "--gloves", "3", "--seconds", "20"],
                             env=cli_env(), cwd=ROOT, stdout=subprocess.PIPE, text=True)
@@ -94,7 +94,9 @@ def test_generator_publishes_n_gloves_and_reports():
         assert {f.glove for f in frames} == {name}
         assert {f.session for f in frames} == {first["sessions"][name]}
         seqs = [f.seq for f in frames]
-        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+        # +1 per frame; a frame may be missing when this test process lags on a busy box
+        # (the generator's SNDHWM 8, like the daemon's, drops for a slow subscriber)
+        assert all(b > a for a, b in zip(seqs, seqs[1:])) and seqs[-1] - seqs[0] < 2 * len(seqs)
         assert all(0 <= f.t_send_ns - f.t_capture_ns < 50_000_000 for f in frames)
         offset = i * 480 // 3
         assert all(f.values.tobytes() == table[(f.seq + offset) % 480] for f in frames)
