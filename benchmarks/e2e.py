@@ -2,11 +2,13 @@
 
     python benchmarks/e2e.py [--seconds 6] [--warmup 2] [--json] [--quick]
                              [--max-actors 64] [--viewers 16] [--burst] [--ceiling]
+                             [--latency-ball]
 
 1. Latency: a real glove daemon (``prehension glove --device sim:?rate=120``) drives one
-   actor's right hand on a real ``prehension server``; a subscriber measures ``now -
-   source.t_capture_ns`` of every posture the glove drove, over ``--seconds`` after a
-   1 s warm-up (median, p99; targets median <= 1 ms, p99 <= 5 ms). Breakdown, per frame
+   actor's right hand on a real ``prehension server`` (in free space; with
+   ``--latency-ball``, a ball where the hand grasps, as in part 2); a subscriber
+   measures ``now - source.t_capture_ns`` of every posture the glove drove, over
+   ``--seconds`` after a 1 s warm-up (median, p99; targets median <= 1 ms, p99 <= 5 ms). Breakdown, per frame
    matched by ``seq`` (a second subscriber on the daemon gives ``t_send_ns``): daemon
    capture -> send; send -> the posture's ``t_ns`` (hop to the server, decode, IK and
    fingers; the server stamps ``t_ns`` just before encoding); ``t_ns`` -> receipt
@@ -209,7 +211,7 @@ def pct(values, scale=1.0) -> dict:
 # -- 1. latency ------------------------------------------------------------------------
 
 
-def latency(ctx, seconds: float) -> dict:
+def latency(ctx, seconds: float, ball: bool = False) -> dict:
     proc, pub, c = server(ctx)
     glove_ep = f"tcp://127.0.0.1:{free_port()}"
     glove = start("glove", "--device", "sim:?rate=120", "--name", "g0", "--bind", glove_ep)
@@ -217,7 +219,8 @@ def latency(ctx, seconds: float) -> dict:
     socks = []
     try:
         c.call("add_actor", name="a0")
-        c.call("add_object", name="b0", shape="sphere", params={"radius": BALL_RADIUS_M}, position=ball_centre(0))
+        if ball:
+            c.call("add_object", name="b0", shape="sphere", params={"radius": BALL_RADIUS_M}, position=ball_centre(0))
         c.call("attach_glove", actor="a0", side="right", glove="g0", endpoint=glove_ep)
         post = ctx.socket(zmq.SUB)
         post.setsockopt(zmq.SUBSCRIBE, b"posture/")
@@ -251,7 +254,7 @@ def latency(ctx, seconds: float) -> dict:
         matched = [(sends[r[0]], r[2] - sends[r[0]], r[3]) for r in rows if r[0] in sends]
         total = [r[1] for r in rows]
         stats = c.call("stats")
-        return {"frames": len(rows), "latency_ms": pct(total, 1e-6),
+        return {"frames": len(rows), "ball": ball, "latency_ms": pct(total, 1e-6),
                 "breakdown_ms": {"daemon_capture_to_send": pct([m[0] for m in matched], 1e-6),
                                  "send_to_posture_stamp": pct([m[1] for m in matched], 1e-6),
                                  "posture_stamp_to_receipt": pct([m[2] for m in matched], 1e-6),
@@ -293,7 +296,7 @@ def measure_window(c: Client, procs: dict[str, subprocess.Popen], signalled, sec
             "span_s": span,
             "tick_rate_hz": (s1["ticks"] - s0["ticks"]) / span,
             "ticks_skipped": s1["ticks_skipped"] - s0["ticks_skipped"],
-            "tick_ms_mean": s1["tick_ms_mean"],
+            "tick_ms_mean_since_start": s1["tick_ms_mean"],  # the server gives only the mean since start
             "frames_in_per_s": (s1["frames_in"] - s0["frames_in"]) / span,
             "postures_out_per_s": (s1["postures_out"] - s0["postures_out"]) / span,
             "messages_out_per_s": (s1["messages_out"] - s0["messages_out"]) / span,
@@ -459,12 +462,14 @@ def main() -> int:
     ap.add_argument("--max-actors", type=int, default=64)
     ap.add_argument("--viewers", type=int, default=16)
     ap.add_argument("--burst", action="store_true", help="generator sends all gloves' frames of an instant together")
+    ap.add_argument("--latency-ball", action="store_true",
+                    help="part 1 with a ball where the hand grasps (contacts and a live hold, as in part 2)")
     ap.add_argument("--ceiling", action="store_true",
                     help="also run part 2 against _e2e_relay.py (no motion work): the harness's own ceiling")
     args = ap.parse_args()
     ctx = zmq.Context()
     log("latency: real daemon -> server -> subscriber")
-    lat = latency(ctx, args.seconds)
+    lat = latency(ctx, args.seconds, ball=args.latency_ball)
     out = {"machine": machine(), "load": load_average(), "latency": lat}
     if not args.quick:
         log(f"glove-driven actors at {GLOVE_RATE:.0f} Hz, {args.viewers} viewers")
@@ -498,7 +503,8 @@ def main() -> int:
                   verdict(out["glove_actors_120hz"], 32, higher_is_better=True)],
                  [f"scripted actors at 60 Hz, {args.viewers} viewers", out["scripted_actors_60hz"], ">= 64",
                   verdict(out["scripted_actors_60hz"], 64, higher_is_better=True)]]
-    print(f"# end to end, {machine()}, load {load_average():.1f}, {lat['frames']} latency frames")
+    print(f"# end to end, {machine()}, load {load_average():.1f}, {lat['frames']} latency frames"
+          f"{' (ball in reach)' if lat['ball'] else ' (free space)'}")
     print(format_table(["figure", "value", "target", ""], rows))
     b = lat["breakdown_ms"]
     print("latency breakdown (median / p99 ms): " + ", ".join(
