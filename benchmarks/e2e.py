@@ -44,7 +44,9 @@ postures out, drops, tick rate, capture-to-publish latency), the generator's lag
 the CPU used in the window by the server, the generator and the viewers (CPU seconds
 per second, from /proc/<pid>/stat: 1.0 = one core saturated), by everything else
 ("others": the box's busy cores from /proc/stat minus ours; other sessions' work shows
-here) and the whole box's CPU busy fraction. ``--ceiling`` also runs part 2 against ``_e2e_relay.py``, a stand-in server that turns
+here) and the whole box's CPU busy fraction.
+
+``--ceiling`` also runs part 2 against ``_e2e_relay.py``, a stand-in server that turns
 each glove frame into a pre-built posture with no motion work: the largest N it passes
 is the harness's own ceiling on this box (generator + viewers + a trivial server).
 
@@ -445,8 +447,9 @@ def summary_line(r: dict) -> str:
         v0 = r["viewer0"]
         lat = v0["latency_capture_ms"]
         hop = v0["latency_publish_ms"]
-        parts.append(f"viewer 0: capture->receipt p50 {lat['median'] or float('nan'):.2f} "
-                     f"p99 {lat['p99'] or float('nan'):.2f} ms, stamp->receipt p50 {hop['median'] or float('nan'):.2f} ms, "
+        nan = float("nan")
+        parts.append(f"viewer 0: capture->receipt p50 {lat['median'] or nan:.2f} p99 {lat['p99'] or nan:.2f} ms, "
+                     f"stamp->receipt p50 {hop['median'] or nan:.2f} ms, "
                      f"glove frames never posted {v0['source_seq_gaps']}, "
                      f"right hand {v0['right_hand_phases']}")
     parts.append(f"events {r['events']}")
