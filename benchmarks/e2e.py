@@ -37,7 +37,9 @@
    during the window arms are reaching or retreating and fingers closing or opening,
    and grasps are planned (in the tick) about N/3 times a second. N passes when the
    tick rate over the window (from ``stats`` ticks) is >= 54 Hz and the slowest
-   viewer gets >= 90 % of N x 60 postures a second. Target: >= 64.
+   viewer gets >= 90 % of the postures the server sent (``stats`` postures_out: each
+   tick, every actor that changed; an actor standing still once a second, DESIGN.md).
+   Target: >= 64.
 
 Per N it prints the kept fraction, the server's ``stats`` over the window (frames in,
 postures out, drops, tick rate, capture-to-publish latency), the generator's lag,
@@ -409,7 +411,10 @@ def scripted_capacity(ctx, n: int, seconds: float, warmup: float, n_viewers: int
         stop(procs)
     window = viewers["window_s"] or seconds
     per_viewer = [p / window for p in viewers["postures"]]
-    kept = min(per_viewer) / (n * TICK_RATE) if per_viewer else 0.0
+    # the server sends, each tick, the posture of every actor that changed (DESIGN.md;
+    # a still actor once a second): the viewers keep up when they get what it sent
+    sent = w["server"]["postures_out_per_s"]
+    kept = min(per_viewer) / sent if per_viewer and sent > 0 else 0.0
     tick = w["server"]["tick_rate_hz"]
     return {"actors": n, "tick_rate_hz": tick, "kept": kept,
             "verdict": "ok" if tick >= 0.9 * TICK_RATE and kept >= KEEP else "short",
