@@ -118,6 +118,13 @@ def _non_negative(value: Any, path: str) -> float:
     return out
 
 
+def _fl3_ratio(value: Any, path: str) -> float:
+    out = _non_negative(value, path)
+    if out > 1.5:
+        raise _Bad(path, f"must be at most 1.5, got {_show(value)}")
+    return out
+
+
 def _duration(value: Any, path: str) -> float:
     out = _positive(value, path)
     if out > MAX_DURATION:
@@ -675,13 +682,18 @@ class AttachGlove(Command):
     side: str
     glove: str
     endpoint: str | None = None
+    fl3_per_fl2: float = 2.0 / 3.0
     FIELDS: ClassVar[tuple[Field, ...]] = (
         Field("actor", "actor", _name, doc="actor name"),
         Field("side", "side", _enum(SIDES), doc="left|right, the hand the glove drives"),
         Field("glove", "glove", _name, doc="glove name (topic hand/<glove>)"),
         Field("endpoint", "endpoint", _optional(_endpoint), None,
               "daemon PUB endpoint, e.g. tcp://127.0.0.1:7301; needed unless already subscribed"),
+        Field("fl3_per_fl2", "fl3_per_fl2", _fl3_ratio, 2.0 / 3.0,
+              "0..1.5: each finger's fl3 (distal joint) follows fl2 times this (the glove has no "
+              "distal sensor; default 2/3, Rijpkema & Girard 1991)"),
     )
+
 
 
 @dataclass(frozen=True)

@@ -479,7 +479,8 @@ class MotionServer:
                 if g.attached == (c.actor, c.side):
                     g.attached = None
             self.gloves[c.glove].attached = (c.actor, c.side)
-            return {"attached": {"glove": c.glove, "actor": c.actor, "side": c.side}}
+            self.gloves[c.glove].mapping = GloveMapping(fl3_per_fl2=c.fl3_per_fl2)
+            return {"attached": {"glove": c.glove, "actor": c.actor, "side": c.side, "fl3_per_fl2": c.fl3_per_fl2}}
         if isinstance(c, cs.DetachGlove):
             if c.actor not in self.scene.actors:
                 raise SceneError("unknown_actor", f"unknown actor {c.actor!r}")

@@ -86,3 +86,25 @@ def test_a_tick_does_not_resend_what_a_glove_frame_just_sent(rig):
     srv.tick(1 / 60)  # ... but once a second it goes out again, for viewers that joined since
     again = _recv_all(sub)
     assert [m.source for m in again] == [None] and again[0].seq == sourced[0].seq + 1
+
+
+def test_attach_glove_sets_the_fl3_coupling(rig):
+    srv, glove, sub = rig
+    r = srv.handle(protocol.Request(3, "attach_glove", {"actor": "ann", "side": "right", "glove": "g0",
+                                                        "fl3_per_fl2": 0.0}))
+    assert r.ok and r.result["attached"]["fl3_per_fl2"] == 0.0
+    values = np.zeros(16, np.float32)
+    values[:10] = 90.0  # a fist
+    values[10:13] = (0.35, -0.2, 1.0)
+    glove.send_multipart(protocol.encode(protocol.Hand("g0", "s2", 0, time.time_ns(), time.time_ns(), True, values)))
+    deadline = time.monotonic() + 5
+    while srv.counts["glove_frames_in"] < 1 and time.monotonic() < deadline:
+        if srv.sub.poll(100):
+            srv._drain_gloves()
+    a = srv.scene.actors["ann"]
+    assert a.q[a.model.dof("r_index_fl2")] < -30  # the fingers closed (free space)...
+    assert a.q[a.model.dof("r_index_fl3")] == 0.0  # ... but fl3 stays straight with the ratio 0
+    for bad in (-0.1, 2.0, "x"):
+        r = srv.handle(protocol.Request(4, "attach_glove", {"actor": "ann", "side": "right", "glove": "g0",
+                                                            "fl3_per_fl2": bad}))
+        assert not r.ok and r.error.code == "bad_request", bad
