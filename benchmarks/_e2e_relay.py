@@ -6,7 +6,8 @@
 server``: the same generator, the same viewers, the same commands, but each glove frame
 only becomes a pre-built posture (a real ``protocol.Posture`` of a rest actor, encoded
 once; per frame only ``seq``, ``t_ns`` and ``source`` change, then ``protocol.codec.pack_map``), and
-every tick publishes one unsourced posture per actor, as the server does. So the
+a tick publishes an unsourced posture of an actor no glove frame moved for a second, as
+the server does (it sends postures of actors that changed). So the
 largest N it passes is what the harness itself can drive and count on this box: if the
 real server's figure is far below it, the server is the bottleneck, not the harness.
 
@@ -77,11 +78,14 @@ def main() -> int:
     stop = [False]
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
 
+    last_sent: dict[str, float] = {}
+
     def publish(actor: str, source) -> None:
         actors[actor] += 1
         wire["actor"], wire["seq"], wire["t_ns"], wire["source"] = actor, actors[actor], time.time_ns(), source
         pub.send_multipart([b"posture/" + actor.encode(), pack_map(wire)], zmq.NOBLOCK)
         counts["postures_out"] += 1
+        last_sent[actor] = time.monotonic()
 
     def handle(req: protocol.Request) -> protocol.Reply:
         a = req.args
@@ -129,8 +133,10 @@ def main() -> int:
                 if actor is not None:
                     publish(actor, {"glove": hand.glove, "seq": hand.seq, "t_capture_ns": hand.t_capture_ns})
         if time.monotonic() >= next_tick:
-            for actor in actors:
-                publish(actor, None)
+            now = time.monotonic()
+            for actor in actors:  # as the server: only what changed, a still actor once a second
+                if now - last_sent.get(actor, -1e9) >= 1.0:
+                    publish(actor, None)
             counts["ticks"] += 1
             next_tick += period
             if time.monotonic() - next_tick > 5 * period:
