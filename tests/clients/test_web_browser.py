@@ -193,7 +193,13 @@ def test_page_draws_actors_and_objects_and_updates_live(live_viewer):
     # Camera fixed by the URL: looking from +X toward the actors, so +Y (bob) is on
     # the right; the target is shifted toward ann so that the HUD does not cover her.
     browser.call("Page.navigate", url=f"http://127.0.0.1:{http_port}/?yaw=0&pitch=10&target=0.4,-0.4,1.1&dist=3.6")
-    browser.wait_for("window.prehensionViewer && window.prehensionViewer.stats.postures >= 10")
+    # both actors' models and postures in, and a frame drawn since (a loaded box may
+    # deliver one actor's model a moment after the other's postures)
+    browser.wait_for("window.prehensionViewer && window.prehensionViewer.stats.postures >= 10"
+                     " && Object.keys(window.prehensionViewer.state.models).length >= 2"
+                     " && Object.keys(window.prehensionViewer.stats.seq).length >= 2")
+    draws = int(browser.evaluate("window.prehensionViewer.stats.draws"))
+    browser.wait_for(f"window.prehensionViewer.stats.draws > {draws}")
     first_count = int(browser.evaluate("document.getElementById('posture-count').textContent"))
     first = browser.screenshot()
     time.sleep(0.6)
