@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -224,6 +224,24 @@ class ArmIK:
         return IKResult(posture, ok, pe0, oe0, int(its[0]),
                         "converged" if ok else
                         ("iteration_limit" if reason[0] == ik_kernel.ITERATION_LIMIT else "unreachable"), reached[0])
+
+    @cached_property
+    def track_kernel_args(self) -> tuple:
+        """``ik_kernel.solve_one``'s arguments but the target and the start, as
+        :meth:`track` passes them: (chain DOF indices, offsets, axes, tool offset, tool
+        rotation, lower, upper, natural) and (weight, max iterations, null-space gain,
+        damping, max step, position and orientation tolerances). For a caller that
+        runs the solve inside its own kernel (server/live_kernel.py)."""
+        c = self.chain
+        return ((np.asarray(c.dofs, dtype=np.int64), c.offsets, c.axes, c.tool_offset, c.tool_rotation, c.lower,
+                 c.upper, c.natural),
+                (self.orientation_weight * ORIENTATION_SCALE, self.max_iterations, NULL_SPACE_GAIN, DAMPING,
+                 MAX_STEP_RAD, 0.5 * POSITION_TOLERANCE, _HALF_ORIENTATION_TOLERANCE_RAD))
+
+    def reached(self, position_error: float, orientation_error_rad: float) -> bool:
+        """Whether a solve with these errors counts as a success (as ``IKResult.success``)."""
+        return position_error <= POSITION_TOLERANCE and (
+            self.orientation_weight == 0 or math.degrees(orientation_error_rad) <= ORIENTATION_TOLERANCE_DEG)
 
     def _initial(self, initial, B: int) -> np.ndarray:
         n = self.model.n_dofs

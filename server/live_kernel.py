@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from server import fk_kernel, ik_kernel
 from server.primitive_kernel import _local
 
 DEG = np.pi / 180.0
@@ -254,3 +255,77 @@ def gather_near(hc, own, reach_cap, margin, obj_kinds, obj_params, obj_poses, ob
     for j in range(n_s):
         near_spheres[j] = spheres[s_src[j, 0], s_src[j, 1]]
     return kinds, params, poses, o_src[:n_o].copy(), near_spheres, s_src[:n_s].copy()
+
+
+@njit(cache=True)
+def live_step(
+        # the arm: ik_kernel.solve_one's chain and parameters, the target in the body frame
+        c_dofs, c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper, c_natural, target,
+        ik_weight, ik_max_iterations, ik_null_gain, ik_damping, ik_max_step, ik_pos_tol, ik_ori_tol,
+        # the actor: fk_kernel._state's tables, posture (degrees), base, the hand-center joint
+        j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, base_R, base_p,
+        s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius, q, hc_joint,
+        # the fingers: hand kinematics, groups, the goal posture; ``fingers`` False = arm only
+        fingers, h_wrist, h_parent, h_offsets, h_axes, h_dof, h_sensor_joint, h_sensor_offset, h_sensor_radius,
+        g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr, q_goal, side_sensors, touch_sensors,
+        # the world (server/scene/world.py's pack, with this call's use masks)
+        reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use, act_bounds, vol_use,
+        vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use, tol, fractions, touch_distance):
+    """One live glove frame of one hand, compiled end to end: the arm's warm-started IK
+    (``ik_kernel.solve_one``, as ``ArmIK.track``), the actor's state, what is near the
+    hand (:func:`gather_near`), the finger search (:func:`block_groups`), the state again
+    and the touching sensors (:func:`sensor_gaps`). The same functions the Python path
+    calls one by one, so the same answers.
+
+    Returns (q, ik (position error m, orientation error rad, iterations, reason), state
+    (rot, pos, spheres, volume poses, volume spheres, bound), touching (len(touch_sensors),)
+    bool, stage). ``stage`` 2: done; 1: the arm moved and the state is its, but an
+    obstacle near the hand is not a primitive (kinds, o_src, near spheres follow in
+    ``near``) and the caller finishes the fingers in Python; 0: ``fingers`` was False."""
+    deg = np.pi / 180.0
+    n_arm = c_dofs.shape[0]
+    theta0 = np.empty(n_arm)
+    for k in range(n_arm):
+        theta0[k] = q[c_dofs[k]] * deg
+    theta, pe, oe, its, reason = ik_kernel.solve_one(c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper,
+                                                     c_natural, target, theta0, ik_weight, ik_max_iterations,
+                                                     ik_null_gain, ik_damping, ik_max_step, ik_pos_tol, ik_ori_tol)
+    q = q.copy()
+    for k in range(n_arm):
+        q[c_dofs[k]] = theta[k] * (180.0 / np.pi)
+    ik = (pe, oe, its, reason)
+    state = fk_kernel._state(j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, q * deg, base_R, base_p,
+                             s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius)
+    touching = np.zeros(touch_sensors.shape[0], np.bool_)
+    empty = (np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros((0, 4, 4)), np.zeros((0, 2), np.int64),
+             np.zeros((0, 4)), np.zeros((0, 2), np.int64))
+    if not fingers:
+        return q, ik, state, touching, 0, empty
+    rot, pos, sph = state[0], state[1], state[2]
+    hc = pos[hc_joint:hc_joint + 1].copy()
+    own = np.empty((side_sensors.shape[0], 4))
+    for i in range(side_sensors.shape[0]):
+        own[i] = sph[side_sensors[i]]
+    near = gather_near(hc, own, reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use,
+                       act_bounds, vol_use, vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use)
+    kinds, params, poses = near[0], near[1], near[2]
+    for k in range(kinds.shape[0]):
+        if kinds[k] < 0:
+            return q, ik, state, touching, 1, near
+    wrist_R = rot[h_wrist].copy()
+    wrist_p = pos[h_wrist].copy()
+    q2, _ = block_groups(h_parent, h_offsets, h_axes, h_dof, h_sensor_joint, h_sensor_offset, h_sensor_radius,
+                         wrist_R, wrist_p, q, q_goal, g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr,
+                         kinds, params, poses, near[4], tol, fractions)
+    state = fk_kernel._state(j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, q2 * deg, base_R, base_p,
+                             s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius)
+    sph = state[2]
+    centres = np.empty((touch_sensors.shape[0], 3))
+    radii = np.empty(touch_sensors.shape[0])
+    for i in range(touch_sensors.shape[0]):
+        centres[i] = sph[touch_sensors[i], :3]
+        radii[i] = sph[touch_sensors[i], 3]
+    gaps = sensor_gaps(centres, radii, kinds, params, poses, near[4])
+    for i in range(gaps.shape[0]):
+        touching[i] = gaps[i] <= touch_distance
+    return q2, ik, state, touching, 2, near

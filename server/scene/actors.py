@@ -14,6 +14,7 @@ from server.errors import ServerError
 from server.grasp_frame import FrameSearch
 from server.ik import ArmIK
 from server.fk_kernel import actor_state
+from server.kinematics import Frames
 from server.model import PREFIX, SIDES, ActorModel
 from server.motion import JointTrajectory
 from server.objects import SolidObject, make_object
@@ -109,6 +110,7 @@ class Actor:
         self._local_centres = np.array([o.center for o in self._local_volumes])
         self._local_radii = np.array([o.bounding_radius for o in self._local_volumes])
         self.version = 0  # +1 at every posture change
+        self._live_tables: dict[str, Any] = {}  # side -> server.scene.live.LiveTables
         self._posed = np.full(len(model.volumes), -1)  # posture version each volume object was posed at
         self.refresh()
 
@@ -117,6 +119,16 @@ class Actor:
         state = actor_state(self.model, self.q, self.base)
         self.frames, self.spheres, self.volume_pose = state.frames, state.spheres, state.volume_poses
         self._volume_spheres, self._bound = state.volume_spheres, state.bound
+        self.version += 1
+
+    def set_state(self, q: np.ndarray, state: tuple) -> None:
+        """Take a posture and its state computed elsewhere (``fk_kernel._state``'s tuple:
+        rotations, positions, spheres, volume poses, volume spheres, bound), as
+        :meth:`refresh` would have computed them."""
+        rot, pos, spheres, vols, vsph, bound = state
+        self.q = q
+        self.frames, self.spheres, self.volume_pose = Frames(rot, pos), spheres, vols
+        self._volume_spheres, self._bound = vsph, bound
         self.version += 1
 
     def bound(self) -> np.ndarray:

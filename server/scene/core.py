@@ -236,24 +236,29 @@ class Scene:
                 if values.shape != (len(HAND_DOFS),) or not np.isfinite(values).all():
                     raise SceneError("bad_request", f"flexion must be {len(HAND_DOFS)} finite degrees")
                 goal = values.copy()
-        result = a.ik[side].track(a.base_inverse @ target, a.q)
-        arm = a.model.arm_dofs(side)
-        a.q[arm] = result.posture[arm]
-        a.refresh()
+        q_goal = None
         if hand.phase != "holding":  # a holding live hand keeps its fingers closed
             q_goal = a.q.copy()
             q_goal[hand_dofs] = goal
             q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
-            near = self._near(a, (side,), "")
-            obstacles = live.Primitives(near.kinds, near.params, near.poses) if near.all_primitive \
-                else near.obstacles()[0]
+        # One compiled call (server/live_kernel.py live_step): arm IK (ArmIK.track), the
+        # actor's state, what is near the hand, the finger search, touching.
+        self._pack.sync(self)
+        masks = self._pack.use_masks(self, a, (side,), "")
+        L = a.model.hand_length
+        (pe, oe, _, _), touching, fallback = live.live_step(
+            a, side, a.base_inverse @ target, q_goal, self._pack, masks, REACH_PER_L * L, REACH_MARGIN_PER_L * L)
+        if fallback is not None:  # a mesh or composite near the hand: the numpy finger search
+            near = Near(self._pack, *fallback)
+            obstacles = near.obstacles()[0]
             live.blocked_fingers(a, side, q_goal, obstacles, near.spheres)
             touching = live.touching(a, side, obstacles, near.spheres)
+        if q_goal is not None:
             hand.active = touching
             hand.phase = "contact" if touching.size else "approach"
         self._follow(a.name)
         self._changed = True
-        return {"phase": hand.phase, "ik_success": result.success, "position_error_m": result.position_error,
+        return {"phase": hand.phase, "ik_success": a.ik[side].reached(pe, oe), "position_error_m": float(pe),
                 "active": [a.model.sensor_names[i] for i in (hand.active if hand.active is not None else [])]}
 
     def live_hold(self, actor: str, side: str, release: bool = False) -> str | None:  # noqa: C901

@@ -233,3 +233,61 @@ def touching(a: Actor, side: str, obstacles, spheres: np.ndarray) -> np.ndarray:
         d = np.linalg.norm(s[:, None, :3] - spheres[None, :, :3], axis=-1) - s[:, None, 3] - spheres[None, :, 3]
         gap = np.minimum(gap, d.min(axis=1))
     return idx[gap <= TOUCH_DISTANCE]
+
+
+@dataclass(frozen=True, eq=False)
+class LiveTables:
+    """Everything of one actor's hand that ``live_kernel.live_step`` takes and that does
+    not change from frame to frame (built once per actor and side)."""
+
+    arm: tuple  # ArmIK.track_kernel_args()[0]
+    ik: tuple  # ... [1]
+    joints: tuple  # fk_kernel._all_tables: joint tables
+    sensors: tuple  # ... sensor and volume tables
+    hand_center: int
+    hand: tuple  # wrist, parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor_radius
+    groups: tuple  # group_tables as CSR arrays
+    side_sensors: np.ndarray  # the side's sensors (the hand's own extent)
+    touch_sensors: np.ndarray  # the side's contact sensors (touching)
+
+
+def live_tables(a: Actor, side: str) -> LiveTables:
+    cached = a._live_tables.get(side)
+    if cached is None:
+        from server.fk_kernel import _all_tables
+
+        hk = hand_kinematics(a.model, side)
+        t = group_tables(a.model, side)
+        arm, ik = a.ik[side].track_kernel_args
+        joints, sensors = _all_tables(a.model)
+        idx = np.asarray(side_sensor_index(a.model, side), dtype=np.int64)
+        cached = LiveTables(arm, ik, joints, sensors, int(a.model.hand_center_joint(side)),
+                            (int(hk.wrist), hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint,
+                             hk.sensor_offset, hk.sensor_radius),
+                            (t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr),
+                            idx, np.ascontiguousarray(idx[a.contact_mask[idx]]))
+        a._live_tables[side] = cached
+    return cached
+
+
+def live_step(a: Actor, side: str, target_body: np.ndarray, q_goal: np.ndarray | None, pack, masks,
+              reach_cap: float, margin: float):
+    """One glove frame of ``a``'s hand ``side`` through ``live_kernel.live_step``: the arm
+    follows ``target_body`` (4, 4, body frame) by warm-started IK and, unless ``q_goal``
+    is None (a holding hand), the fingers move toward ``q_goal`` as far as contacts let
+    them. Updates the actor (posture, state, version). Returns (IK errors (position m,
+    orientation rad, iterations, reason code), touching sensor indices or None, and, when
+    an obstacle near the hand is not a primitive, the ``gather_near`` result for the
+    numpy finger path (the arm has moved, the fingers not); else None)."""
+    t = live_tables(a, side)
+    fingers = q_goal is not None
+    B = a.base
+    q, ik, state, touching, stage, near = live_kernel.live_step(
+        *t.arm, np.ascontiguousarray(target_body), *t.ik,
+        *t.joints, np.ascontiguousarray(B[:3, :3]), np.ascontiguousarray(B[:3, 3]), *t.sensors, a.q, t.hand_center,
+        fingers, *t.hand, *t.groups, a.q if q_goal is None else q_goal, t.side_sensors, t.touch_sensors,
+        reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
+    a.set_state(q, state)
+    if stage == 2:
+        return ik, t.touch_sensors[touching], None
+    return ik, None, (near if stage == 1 else None)

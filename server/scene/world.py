@@ -127,19 +127,12 @@ class WorldPack:
         self.vol_bounds[i, :V] = a.volume_spheres()
         self.spheres[i, :m] = a.spheres
 
-    def near(self, scene, a, sides, target: str, reach_cap: float, margin: float) -> Near:
-        """What ``a``'s hands ``sides`` could touch (see live_kernel.gather_near): every
-        object but ``target`` and ``a``'s own body parts, the other actors' volumes (but
-        the one ``target`` is, when it is a body part) and sensors, and ``a``'s other
-        hand's sensors. Call :meth:`sync` first."""
-        from server import live_kernel
-        from server.scene.live import side_sensor_index
-
+    def use_masks(self, scene, a, sides, target: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(obj_use (K,), vol_use (A, V), sph_use (A, m)): what ``a``'s hands ``sides``
+        test against: every object but ``target`` and ``a``'s own body parts, the other
+        actors' volumes (but the one ``target`` is, when it is a body part) and contact
+        sensors, and ``a``'s other hand's contact sensors. Call :meth:`sync` first."""
         row = self.row[id(a)]
-        model = a.model
-        hc = np.array([a.frames.positions[model.hand_center_joint(s)] for s in sides])
-        own_idx = [side_sensor_index(model, s) for s in sides]
-        own = a.spheres[own_idx[0]] if len(own_idx) == 1 else a.spheres[np.concatenate(own_idx)]
         obj_use = np.ones(len(self.objects), bool)
         if target or scene.body_parts:
             for i, n in enumerate(self.object_names):
@@ -154,11 +147,27 @@ class WorldPack:
             if owner is not None:
                 vol_use[owner, part.volume] = False
         sph_use = self.sph_contact.copy()
-        sph_use[row] = _other_hands(model, tuple(sides), sph_use.shape[1])
-        out = live_kernel.gather_near(hc, np.ascontiguousarray(own), reach_cap, margin, self.obj_kinds,
-                                      self.obj_params, self.obj_poses, self.obj_bounds, obj_use, self.act_bounds,
-                                      vol_use, self.vol_kinds, self.vol_params, self.vol_poses, self.vol_bounds,
-                                      self.spheres, sph_use)
+        sph_use[row] = _other_hands(a.model, tuple(sides), sph_use.shape[1])
+        return obj_use, vol_use, sph_use
+
+    def world_args(self, obj_use, vol_use, sph_use) -> tuple:
+        """The pack and the masks in ``live_kernel.gather_near``'s order (after its
+        hand centres, own spheres, reach cap and margin)."""
+        return (self.obj_kinds, self.obj_params, self.obj_poses, self.obj_bounds, obj_use, self.act_bounds,
+                vol_use, self.vol_kinds, self.vol_params, self.vol_poses, self.vol_bounds, self.spheres, sph_use)
+
+    def near(self, scene, a, sides, target: str, reach_cap: float, margin: float) -> Near:
+        """What ``a``'s hands ``sides`` could touch (see live_kernel.gather_near and
+        :meth:`use_masks`). Call :meth:`sync` first."""
+        from server import live_kernel
+        from server.scene.live import side_sensor_index
+
+        model = a.model
+        hc = np.array([a.frames.positions[model.hand_center_joint(s)] for s in sides])
+        own_idx = [side_sensor_index(model, s) for s in sides]
+        own = a.spheres[own_idx[0]] if len(own_idx) == 1 else a.spheres[np.concatenate(own_idx)]
+        out = live_kernel.gather_near(hc, np.ascontiguousarray(own), reach_cap, margin,
+                                      *self.world_args(*self.use_masks(scene, a, sides, target)))
         return Near(self, *out)
 
 

@@ -152,3 +152,75 @@ def test_compiled_touching_equals_the_numpy_gaps(seed):
     expected = idx[gap <= live.TOUCH_DISTANCE]
     got = live.touching(a, "right", obstacles, spheres)
     np.testing.assert_array_equal(got, expected)
+
+
+def _reference_drive(s, name, side, target_world, flexion):
+    """drive_hand as separate steps (ArmIK.track, refresh, the world cull, the finger
+    search, touching): what the compiled live_step must equal."""
+    from server.scene.core import _HAND_DOF_INDEX
+
+    a = s.actors[name]
+    hand = a.hands[side]
+    hand_dofs = a.model.hand_dofs(side)
+    goal = a.q[hand_dofs]
+    for dof, value in flexion.items():
+        goal[_HAND_DOF_INDEX[dof]] = value
+    r = a.ik[side].track(a.base_inverse @ target_world, a.q)
+    arm = a.model.arm_dofs(side)
+    a.q[arm] = r.posture[arm]
+    a.refresh()
+    if hand.phase != "holding":
+        q_goal = a.q.copy()
+        q_goal[hand_dofs] = goal
+        q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
+        obstacles, _, spheres, _ = s._world_near(a, (side,), "")
+        live.blocked_fingers(a, side, q_goal, obstacles, spheres)
+        hand.active = live.touching(a, side, obstacles, spheres)
+        hand.phase = "contact" if hand.active.size else "approach"
+    s._follow(a.name)
+
+
+@pytest.mark.parametrize("with_mesh", [False, True])
+def test_the_compiled_glove_frame_equals_the_step_by_step_path(with_mesh):
+    """A whole sim glove cycle against a ball, next to a second actor (and a mesh, which
+    sends the fingers down the numpy path): the same postures and contacts each frame."""
+    import trimesh
+
+    from glove_daemon.motion import OBJECT_POSITION, reach_grasp_release
+    from server.glove_mapping import GloveMapping
+
+    def scene():
+        s = Scene(quality=False)
+        s.apply(parse_command("add_actor", {"name": "alice"}))
+        s.apply(parse_command("add_actor", {"name": "bob", "position": [0.9, 0.0, 0.0], "yaw": 180}))
+        base = s.actors["alice"].base
+        centre = (base @ np.append(OBJECT_POSITION, 1.0))[:3]
+        s.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.04},
+                                             "position": centre.tolist()}))
+        if with_mesh:
+            ico = trimesh.creation.icosphere(subdivisions=1, radius=0.03)
+            s.apply(parse_command("add_object", {"name": "rock", "shape": "mesh",
+                                                 "params": {"vertices": ico.vertices.tolist(),
+                                                            "faces": ico.faces.tolist()},
+                                                 "position": (centre + [0.0, 0.07, 0.0]).tolist()}))
+        return s
+
+    fused, ref = scene(), scene()
+    mapping = GloveMapping()
+    base = fused.actors["alice"].base
+    phases = set()
+    for k in range(0, 480, 4):  # one 4 s cycle at 30 frames/s
+        pose = reach_grasp_release(k / 120, 4.0)
+        d = mapping.drive(np.concatenate([pose.flexion * 90.0, pose.position, pose.angles]), base)
+        fused.drive_hand("alice", "right", d.target, d.flexion)
+        _reference_drive(ref, "alice", "right", d.target, d.flexion)
+        a, b = fused.actors["alice"], ref.actors["alice"]
+        np.testing.assert_array_equal(a.q, b.q, err_msg=f"frame {k}")
+        np.testing.assert_array_equal(a.spheres, b.spheres)
+        ha, hb = a.hands["right"], b.hands["right"]
+        assert ha.phase == hb.phase and np.array_equal(ha.active, hb.active), k
+        for s in (fused, ref):
+            s.live_hold("alice", "right", release=d.openness >= 0.8)
+        assert ha.phase == hb.phase
+        phases.add(ha.phase)
+    assert {"approach", "contact", "holding"} <= phases
