@@ -117,6 +117,9 @@ def encode(msg: Message) -> list[bytes]:
     return [msg.topic.encode("ascii"), pack_map(msg.to_wire())]
 
 
+_MIN, _MAX = np.minimum.reduce, np.maximum.reduce
+
+
 def encode_posture(actor: str, seq: int, t_ns: int, dofs: np.ndarray, joints: np.ndarray, sensors: np.ndarray,
                    active: np.ndarray, hands: Mapping[str, HandState], source: SourceFrame | None = None
                    ) -> list[bytes]:
@@ -135,11 +138,12 @@ def encode_posture(actor: str, seq: int, t_ns: int, dofs: np.ndarray, joints: np
                 or (width and arr.shape[1] != width):
             shape = "(n,)" if width == 0 else f"(n, {width})"
             raise ValidationError(f"expected a float array of shape {shape}", reason="bad_shape", field=name)
-        if arr.size and not (-_F32_MAX <= arr.min() and arr.max() <= _F32_MAX):  # a NaN fails both
+        # a NaN fails both; the ufuncs' reduce directly, not ndarray.min's Python wrapper
+        if arr.size and not (-_F32_MAX <= _MIN(arr, None) and _MAX(arr, None) <= _F32_MAX):
             raise ValidationError("non-finite number (NaN or Inf, or beyond float32 range)",
                                   reason="non_finite", field=name)
         out[name] = arr.astype(_F4).tobytes()
-    if sensors.size and sensors[:, 3].min() < 0:
+    if sensors.size and _MIN(sensors[:, 3], None) < 0:
         raise ValidationError("a sensor radius is negative", reason="out_of_range", field="sensors")
     if type(active) is not np.ndarray or active.dtype != np.bool_ or active.shape != (sensors.shape[0],):
         raise ValidationError(f"expected {sensors.shape[0]} bool flags", reason="bad_shape", field="active")

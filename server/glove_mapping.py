@@ -68,7 +68,8 @@ class GloveMapping:
     def drive(self, values, base: np.ndarray) -> GloveDrive:
         """The whole mapping of one frame (values checked once): the service's call."""
         v = _check(values)
-        return GloveDrive(self._target(v, base), self._flexion(v), self._openness(v))
+        clipped = [min(90.0, max(0.0, x)) for x in v[:10]]
+        return GloveDrive(self._target(v, base), self._flexion(clipped), 1.0 - sum(clipped) / 900.0)
 
     def hand_target(self, values, base: np.ndarray) -> np.ndarray:
         """(4, 4) world pose of the hand-center target from the palm values."""
@@ -76,11 +77,12 @@ class GloveMapping:
 
     def flexion(self, values) -> dict[str, float]:
         """Finger DOF degrees (no side prefix) from the 10 flexion values (0–90 each)."""
-        return self._flexion(_check(values))
+        return self._flexion([min(90.0, max(0.0, x)) for x in _check(values)[:10]])
 
     def openness(self, values) -> float:
-        """0 (fist) … 1 (flat hand): the mean of the 10 flexion values, reversed."""
-        return self._openness(_check(values))
+        """0 (fist) … 1 (flat hand): the mean of the 10 flexion values (clipped to
+        0–90), reversed."""
+        return 1.0 - sum(min(90.0, max(0.0, x)) for x in _check(values)[:10]) / 900.0
 
     # The three below run for every glove frame: plain Python floats on 16 values cost a
     # few microseconds where numpy's per-call overhead costs tens.
@@ -91,18 +93,16 @@ class GloveMapping:
         target = np.asarray(base, float) @ palm
         return target if self._identity_offset else target @ self.palm_offset
 
-    def _flexion(self, v: list[float]) -> dict[str, float]:
+    def _flexion(self, clipped: list[float]) -> dict[str, float]:
+        """From the 10 flexion values already clipped to 0–90."""
         out: dict[str, float] = {}
         ratio = self.fl3_per_fl2
         for k, (n1, n2, n3) in enumerate(_DRIVEN_BY_FINGER):
-            fl2 = min(90.0, max(0.0, v[2 * k + 1])) / 90.0 * _FL2_END[k]
-            out[n1] = min(90.0, max(0.0, v[2 * k])) / 90.0 * _FL1_END[k]
+            fl2 = clipped[2 * k + 1] / 90.0 * _FL2_END[k]
+            out[n1] = clipped[2 * k] / 90.0 * _FL1_END[k]
             out[n2] = fl2
             out[n3] = max(_FL3_END[k], min(0.0, ratio * fl2))
         return out
-
-    def _openness(self, v: list[float]) -> float:
-        return 1.0 - sum(min(90.0, max(0.0, x)) for x in v[:10]) / 10.0 / 90.0
 
     @property
     def _identity_offset(self) -> bool:

@@ -290,7 +290,9 @@ class MotionServer:
             self._limit.warn("encode", "cannot encode the posture of %s: %s", actor, exc)
             return
         try:
-            self.pub.send_multipart(frames, zmq.NOBLOCK, copy=False)
+            # copy=True: for messages of a few kB pyzmq's zero-copy send (a Frame object and
+            # its release callback per part) costs more than the copy (py-spy: 11 % of the loop)
+            self.pub.send_multipart(frames, zmq.NOBLOCK)
             self.counts["messages_out"] += 1
             self.counts["postures_out"] += 1
         except zmq.Again:
@@ -298,7 +300,7 @@ class MotionServer:
 
     def _send(self, message) -> None:
         try:
-            self.pub.send_multipart(protocol.encode(message), zmq.NOBLOCK, copy=False)
+            self.pub.send_multipart(protocol.encode(message), zmq.NOBLOCK)
             self.counts["messages_out"] += 1
         except zmq.Again:
             self.drops["pub_full"] += 1
