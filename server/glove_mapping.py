@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -47,8 +48,7 @@ _FL2_END = tuple(_flexed_end(f"{f}_fl2") for f in FINGER_ORDER)
 _FL3_END = tuple(_flexed_end(f"{f}_fl3") for f in FINGER_ORDER)
 
 
-@dataclass(frozen=True)
-class GloveDrive:
+class GloveDrive(NamedTuple):
     """What one glove frame asks of its hand: ``target`` (4, 4) world pose of the
     hand-center, ``flexion`` degrees per driven DOF (no side prefix), ``openness`` 0
     (fist) … 1 (flat hand)."""

@@ -249,6 +249,7 @@ class LiveTables:
     groups: tuple  # group_tables as CSR arrays
     side_sensors: np.ndarray  # the side's sensors (the hand's own extent)
     touch_sensors: np.ndarray  # the side's contact sensors (touching)
+    base: tuple  # the actor's base rotation (3, 3) and position (3,), contiguous (a base never changes)
 
 
 def live_tables(a: Actor, side: str) -> LiveTables:
@@ -265,7 +266,9 @@ def live_tables(a: Actor, side: str) -> LiveTables:
                             (int(hk.wrist), hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint,
                              hk.sensor_offset, hk.sensor_radius),
                             (t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr),
-                            idx, np.ascontiguousarray(idx[a.contact_mask[idx]]))
+                            idx, np.ascontiguousarray(idx[a.contact_mask[idx]]),
+                            (np.ascontiguousarray(a.base[:3, :3], dtype=float),
+                             np.ascontiguousarray(a.base[:3, 3], dtype=float)))
         a._live_tables[side] = cached
     return cached
 
@@ -281,10 +284,8 @@ def live_step(a: Actor, side: str, target_body: np.ndarray, q_goal: np.ndarray |
     numpy finger path (the arm has moved, the fingers not); else None)."""
     t = live_tables(a, side)
     fingers = q_goal is not None
-    B = a.base
     q, ik, state, touching, stage, near = live_kernel.live_step(
-        *t.arm, np.ascontiguousarray(target_body), *t.ik,
-        *t.joints, np.ascontiguousarray(B[:3, :3]), np.ascontiguousarray(B[:3, 3]), *t.sensors, a.q, t.hand_center,
+        *t.arm, np.ascontiguousarray(target_body), *t.ik, *t.joints, *t.base, *t.sensors, a.q, t.hand_center,
         fingers, *t.hand, *t.groups, a.q if q_goal is None else q_goal, t.side_sensors, t.touch_sensors,
         reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
     a.set_state(q, state)
