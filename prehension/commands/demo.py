@@ -116,7 +116,9 @@ def run(args: argparse.Namespace) -> int:
         call("attach_glove", actor="glover", side="right", glove="right")
         if args.headless:
             print("[3/4] recording the stream", flush=True)
-            procs.start("recorder", "record", "--server", pub_ep, "--out", str(out / "demo.rec"), log=out / "record.log")
+            # the demo owns its output directory: a second run replaces the first's files
+            procs.start("recorder", "record", "--server", pub_ep, "--out", str(out / "demo.rec"), "--force",
+                        log=out / "record.log")
         else:
             print("[3/4] web viewer", flush=True)
             procs.start("web viewer", "view", "web", "--server", pub_ep, "--http", args.http, log=out / "web.log")
