@@ -1,6 +1,5 @@
 import subprocess
 import sys
-import time
 
 from prehension.cli import COMMANDS
 from tests.conftest import ROOT, cli_env
