@@ -185,8 +185,12 @@ class MotionServer:
 
     @staticmethod
     def warm_up() -> None:
-        """Load the compiled kernels (IK, hand sensors) now, ~0.6 s, rather than at the
-        first grasp or glove frame: a pure computation on a throw-away actor."""
+        """Load the compiled kernels (IK, hand sensors, the live glove frame) now, rather
+        than at the first grasp or glove frame: ~0.6 s from numba's on-disk cache, and
+        on a machine's first start (no cache yet) the compilation itself, tens of
+        seconds, which must not freeze a running loop. Pure computations on a
+        throw-away scene."""
+        from server.command_schema import parse_command
         from server.ik import ArmIK
         from server.model import build_model
         from server.sensors import hand_kinematics, hand_sensor_centres
@@ -195,6 +199,12 @@ class MotionServer:
         ArmIK(model, "right").solve(np.eye(4))
         hk = hand_kinematics(model, "right")
         hand_sensor_centres(hk, model.rest_posture()[None], np.eye(3), np.zeros(3))
+        scene = Scene(quality=False)  # one glove frame, fingers closing on a ball
+        scene.apply(parse_command("add_actor", {"name": "warm"}))
+        hc = scene.actors["warm"].hand_center("right")
+        scene.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.03},
+                                                 "position": (hc[:3, 3] + 0.04 * hc[:3, 2]).tolist()}))
+        scene.drive_hand("warm", "right", hc, {"index_fl1": -60.0, "thumb_fl1": -30.0})
 
     def run(self, duration: float | None = None) -> None:
         # Everything alive now (modules, compiled kernels, the restored scene) stays:
