@@ -12,6 +12,39 @@ from numba import njit
 
 
 @njit(cache=True)
+def place_joint(j, PR, PP, offsets, axes, has_dof, t, R, P):
+    """World frame of subtree joint ``j`` (into R[j], P[j]) from its parent's rotation
+    PR (3, 3) and position PP (3,): offset in the parent frame, then the rotation by
+    ``t`` radians about its axis (Rodrigues) when ``has_dof``."""
+    for r in range(3):
+        P[j, r] = PP[r] + PR[r, 0] * offsets[j, 0] + PR[r, 1] * offsets[j, 1] + PR[r, 2] * offsets[j, 2]
+    if has_dof:
+        x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
+        c, s = np.cos(t), np.sin(t)
+        C = 1.0 - c
+        L00, L01, L02 = c + x * x * C, x * y * C - z * s, x * z * C + y * s
+        L10, L11, L12 = y * x * C + z * s, c + y * y * C, y * z * C - x * s
+        L20, L21, L22 = z * x * C - y * s, z * y * C + x * s, c + z * z * C
+        for r in range(3):
+            a0, a1, a2 = PR[r, 0], PR[r, 1], PR[r, 2]
+            R[j, r, 0] = a0 * L00 + a1 * L10 + a2 * L20
+            R[j, r, 1] = a0 * L01 + a1 * L11 + a2 * L21
+            R[j, r, 2] = a0 * L02 + a1 * L12 + a2 * L22
+    else:
+        for r in range(3):
+            for k in range(3):
+                R[j, r, k] = PR[r, k]
+
+
+@njit(cache=True)
+def place_sensor(i, SR, SP, sensor_offset, out, row):
+    """World centre of sensor ``i`` (into out[row]) from its joint's frame SR, SP."""
+    for r in range(3):
+        out[row, r] = SP[r] + SR[r, 0] * sensor_offset[i, 0] + SR[r, 1] * sensor_offset[i, 1] \
+            + SR[r, 2] * sensor_offset[i, 2]
+
+
+@njit(cache=True)
 def sensor_centres(parent, offsets, axes, dof, q_rad, wrist_R, wrist_p, sensor_joint, sensor_offset):
     """(B, m, 3) world sensor centres.
 
@@ -28,41 +61,17 @@ def sensor_centres(parent, offsets, axes, dof, q_rad, wrist_R, wrist_p, sensor_j
     for b in range(B):
         for j in range(h):
             pj = parent[j]
+            t = q_rad[b, dof[j]] if dof[j] >= 0 else 0.0
             if pj < 0:
-                PR = wrist_R
-                PP = wrist_p
+                place_joint(j, wrist_R, wrist_p, offsets, axes, dof[j] >= 0, t, R, P)
             else:
-                PR = R[pj]
-                PP = P[pj]
-            for r in range(3):
-                P[j, r] = PP[r] + PR[r, 0] * offsets[j, 0] + PR[r, 1] * offsets[j, 1] + PR[r, 2] * offsets[j, 2]
-            if dof[j] >= 0:
-                x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
-                t = q_rad[b, dof[j]]
-                c, s = np.cos(t), np.sin(t)
-                C = 1.0 - c
-                L00, L01, L02 = c + x * x * C, x * y * C - z * s, x * z * C + y * s
-                L10, L11, L12 = y * x * C + z * s, c + y * y * C, y * z * C - x * s
-                L20, L21, L22 = z * x * C - y * s, z * y * C + x * s, c + z * z * C
-                for r in range(3):
-                    a0, a1, a2 = PR[r, 0], PR[r, 1], PR[r, 2]
-                    R[j, r, 0] = a0 * L00 + a1 * L10 + a2 * L20
-                    R[j, r, 1] = a0 * L01 + a1 * L11 + a2 * L21
-                    R[j, r, 2] = a0 * L02 + a1 * L12 + a2 * L22
-            else:
-                for r in range(3):
-                    for k in range(3):
-                        R[j, r, k] = PR[r, k]
+                place_joint(j, R[pj], P[pj], offsets, axes, dof[j] >= 0, t, R, P)
         for i in range(m):
             sj = sensor_joint[i]
             if sj < 0:
-                SR = wrist_R
-                SP = wrist_p
+                place_sensor(i, wrist_R, wrist_p, sensor_offset, out[b], i)
             else:
-                SR = R[sj]
-                SP = P[sj]
-            for r in range(3):
-                out[b, i, r] = SP[r] + SR[r, 0] * sensor_offset[i, 0] + SR[r, 1] * sensor_offset[i, 1] + SR[r, 2] * sensor_offset[i, 2]
+                place_sensor(i, R[sj], P[sj], sensor_offset, out[b], i)
     return out
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from server import fk_kernel, ik_kernel
+from server.hand_kernel import place_joint, place_sensor
 from server.primitive_kernel import _local
 
 DEG = np.pi / 180.0
@@ -27,47 +28,35 @@ DEG = np.pi / 180.0
 def _group_centres(parent, offsets, axes, dof, sensor_joint, sensor_offset, wrist_R, wrist_p,
                    q_deg, chain, own, R, P, out):
     """Centres (len(own), 3) of the sensors ``own`` for posture ``q_deg`` (n,) degrees,
-    computing only the subtree joints in ``chain`` (ascending: parents first)."""
+    computing only the subtree joints in ``chain`` (ascending: parents first), with
+    ``hand_kernel``'s joint and sensor placement."""
     for c in range(chain.shape[0]):
         j = chain[c]
         pj = parent[j]
+        t = q_deg[dof[j]] * DEG if dof[j] >= 0 else 0.0
         if pj < 0:
-            PR = wrist_R
-            PP = wrist_p
+            place_joint(j, wrist_R, wrist_p, offsets, axes, dof[j] >= 0, t, R, P)
         else:
-            PR = R[pj]
-            PP = P[pj]
-        for r in range(3):
-            P[j, r] = PP[r] + PR[r, 0] * offsets[j, 0] + PR[r, 1] * offsets[j, 1] + PR[r, 2] * offsets[j, 2]
-        if dof[j] >= 0:
-            x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
-            t = q_deg[dof[j]] * DEG
-            co, s = np.cos(t), np.sin(t)
-            C = 1.0 - co
-            L00, L01, L02 = co + x * x * C, x * y * C - z * s, x * z * C + y * s
-            L10, L11, L12 = y * x * C + z * s, co + y * y * C, y * z * C - x * s
-            L20, L21, L22 = z * x * C - y * s, z * y * C + x * s, co + z * z * C
-            for r in range(3):
-                a0, a1, a2 = PR[r, 0], PR[r, 1], PR[r, 2]
-                R[j, r, 0] = a0 * L00 + a1 * L10 + a2 * L20
-                R[j, r, 1] = a0 * L01 + a1 * L11 + a2 * L21
-                R[j, r, 2] = a0 * L02 + a1 * L12 + a2 * L22
-        else:
-            for r in range(3):
-                for k in range(3):
-                    R[j, r, k] = PR[r, k]
-    for i in range(own.shape[0]):
-        s_i = own[i]
-        sj = sensor_joint[s_i]
+            place_joint(j, R[pj], P[pj], offsets, axes, dof[j] >= 0, t, R, P)
+    for k in range(own.shape[0]):
+        i = own[k]
+        sj = sensor_joint[i]
         if sj < 0:
-            SR = wrist_R
-            SP = wrist_p
+            place_sensor(i, wrist_R, wrist_p, sensor_offset, out, k)
         else:
-            SR = R[sj]
-            SP = P[sj]
-        for r in range(3):
-            out[i, r] = SP[r] + SR[r, 0] * sensor_offset[s_i, 0] + SR[r, 1] * sensor_offset[s_i, 1] \
-                + SR[r, 2] * sensor_offset[s_i, 2]
+            place_sensor(i, R[sj], P[sj], sensor_offset, out, k)
+
+
+@njit(cache=True)
+def _primitive_distance(kind, prm, pose, wx, wy, wz, res):
+    """Signed distance of the world point (wx, wy, wz) to a primitive at ``pose``, as
+    ``primitive_kernel.query`` computes it (world → local, then the local query)."""
+    px, py, pz = wx - pose[0, 3], wy - pose[1, 3], wz - pose[2, 3]
+    x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
+    y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
+    z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
+    _local(kind, prm, x, y, z, res)
+    return res[0]
 
 
 @njit(cache=True)
@@ -78,13 +67,7 @@ def _clear(centres, radius, own, kinds, params, poses, spheres, tol, res):
         r_i = radius[own[i]]
         wx, wy, wz = centres[i, 0], centres[i, 1], centres[i, 2]
         for k in range(kinds.shape[0]):
-            pose = poses[k]
-            px, py, pz = wx - pose[0, 3], wy - pose[1, 3], wz - pose[2, 3]
-            x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
-            y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
-            z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
-            _local(kinds[k], params[k], x, y, z, res)
-            if not res[0] - r_i >= -tol:
+            if not _primitive_distance(kinds[k], params[k], poses[k], wx, wy, wz, res) - r_i >= -tol:
                 return False
         for k in range(spheres.shape[0]):
             dx, dy, dz = wx - spheres[k, 0], wy - spheres[k, 1], wz - spheres[k, 2]
@@ -172,13 +155,7 @@ def sensor_gaps(centres, radii, kinds, params, poses, spheres):
         wx, wy, wz = centres[i, 0], centres[i, 1], centres[i, 2]
         g = np.inf
         for k in range(kinds.shape[0]):
-            pose = poses[k]
-            px, py, pz = wx - pose[0, 3], wy - pose[1, 3], wz - pose[2, 3]
-            x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
-            y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
-            z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
-            _local(kinds[k], params[k], x, y, z, res)
-            g = min(g, res[0] - radii[i])
+            g = min(g, _primitive_distance(kinds[k], params[k], poses[k], wx, wy, wz, res) - radii[i])
         for k in range(spheres.shape[0]):
             dx, dy, dz = wx - spheres[k, 0], wy - spheres[k, 1], wz - spheres[k, 2]
             g = min(g, np.sqrt(dx * dx + dy * dy + dz * dz) - radii[i] - spheres[k, 3])
