@@ -145,6 +145,7 @@ class Scene:
         self._changed = True
         self._models: dict[tuple[float, float | None], ActorModel] = {}
         self._pack = WorldPack()  # objects and actors as flat arrays, for the compiled cull
+        self._scene_objects: dict[str, tuple] = {}  # name -> (object, pose array, holder, SceneObject)
 
     # -- public API -----------------------------------------------------------------------
 
@@ -372,12 +373,23 @@ class Scene:
         return [self.posture_message(name, t_ns) for name in self.actors]
 
     def scene_message(self, t_ns: int | None = None) -> protocol.Scene:
-        objects = []
+        """The scene now. Each object's SceneObject is kept and reused while the object,
+        its pose and its primary holder stay the same (the server sends this at every
+        tick in which a held object moved; most objects did not)."""
+        objects, cache = [], {}
         for name in self.object_names():
             obj = self.get_object(name)
             holders = self.held_by.get(name, [])
-            objects.append(protocol.SceneObject(name, obj.shape, _wire_params(obj.to_params()), obj.pose,
-                                                holders[0][0] if holders else None))
+            holder = holders[0][0] if holders else None
+            kept = self._scene_objects.get(name)
+            if kept is not None and kept[0] is obj and kept[1] is obj._pose and kept[2] == holder:
+                record = kept[3]
+            else:
+                params = kept[3].params if kept is not None and kept[0] is obj else _wire_params(obj.to_params())
+                record = protocol.SceneObject(name, obj.shape, params, obj._pose, holder)
+            cache[name] = (obj, obj._pose, holder, record)
+            objects.append(record)
+        self._scene_objects = cache
         return protocol.Scene(self.t_ns() if t_ns is None else t_ns, tuple(self.actors), tuple(objects))
 
     def take_changed(self) -> bool:

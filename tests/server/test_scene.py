@@ -268,3 +268,33 @@ def test_random_command_sequences_only_raise_scene_errors():
                 hand = s.actors[actor].hands[side]
                 assert hand.phase == "holding" and hand.object == obj
     assert {"unknown_actor", "unknown_object", "busy"} <= codes
+
+
+def test_scene_message_reuses_unchanged_objects_and_tracks_changes():
+    """The kept SceneObjects never go stale: after moves, holds and removals the message
+    equals one built from scratch."""
+    import protocol
+
+    s = Scene(quality=False)
+    s.apply(P("add_actor", name="alice"))
+    for i in range(3):
+        s.apply(P("add_object", name=f"o{i}", shape="sphere", params={"radius": 0.02 + 0.01 * i},
+                  position=[0.4, 0.1 * i, 1.0]))
+
+    def fresh():
+        s2 = s.scene_message(1)
+        s._scene_objects = {}
+        return s.scene_message(1), s2
+
+    first = s.scene_message(1)
+    again = s.scene_message(1)
+    assert again.objects[1] is first.objects[1]  # nothing changed: the same record
+    s.apply(P("move_object", name="o1", position=[0.5, 0.0, 1.1]))
+    moved = s.scene_message(1)
+    assert moved.objects[0] is first.objects[0] and moved.objects[1] is not first.objects[1]
+    s.held_by["o2"] = [("alice", "right")]
+    s.apply(P("remove_object", name="o0"))
+    expected, got = fresh()
+    assert protocol.encode(got) == protocol.encode(expected)
+    assert [o.name for o in got.objects] == ["o1", "o2"] and got.objects[1].held_by == "alice"
+    np.testing.assert_allclose(got.objects[0].pose[:3, 3], [0.5, 0.0, 1.1], atol=1e-6)
