@@ -115,7 +115,8 @@ _DRIVEN_BY_FINGER = tuple(tuple(f"{finger}_fl{k}" for k in (1, 2, 3)) for finger
 
 
 def _check(values) -> list[float]:
-    v = np.asarray(values, float)
+    # a Hand's values are a float32 array: tolist() gives the Python floats directly
+    v = values if isinstance(values, np.ndarray) and values.dtype.kind == "f" else np.asarray(values, float)
     if v.shape != (16,):
         raise GloveMappingError(f"a glove frame has 16 values, got shape {v.shape}")
     out = v.tolist()

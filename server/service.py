@@ -338,6 +338,10 @@ class MotionServer:
     def _drain_gloves(self) -> None:
         newest: dict[str, protocol.Hand] = {}
         for _ in range(MAX_GLOVE_FRAMES_PER_POLL):
+            # ask before each read instead of reading until zmq.Again: a raised and caught
+            # exception per poll cost ~7 % of the loop (py-spy)
+            if not self.sub.get(zmq.EVENTS) & zmq.POLLIN:
+                break
             try:
                 frames = self.sub.recv_multipart(zmq.NOBLOCK, copy=True)
             except zmq.Again:

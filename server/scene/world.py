@@ -54,6 +54,7 @@ class WorldPack:
         self.vol_valid = np.zeros((0, 0), bool)
         self.spheres = np.zeros((0, 0, 4))
         self.sph_contact = np.zeros((0, 0), bool)  # a contact sensor (not the hand center), not padding
+        self._plain_masks: dict[tuple, tuple] = {}  # (row, sides) -> use masks with no target, no body parts
 
     def sync(self, scene) -> None:
         """Bring the arrays up to date with ``scene`` (cost: O(rows) identity checks,
@@ -77,6 +78,7 @@ class WorldPack:
     # -- objects ------------------------------------------------------------------------
 
     def _rebuild_objects(self, scene, names: list[str]) -> None:
+        self._plain_masks = {}
         self.object_names = list(names)
         self.objects = [scene.get_object(n) for n in names]
         k = len(names)
@@ -98,6 +100,7 @@ class WorldPack:
     # -- actors -------------------------------------------------------------------------
 
     def _rebuild_actors(self, actors: tuple) -> None:
+        self._plain_masks = {}
         self.actors = actors
         self.row = {id(a): i for i, a in enumerate(actors)}
         n = len(actors)
@@ -133,6 +136,12 @@ class WorldPack:
         actors' volumes (but the one ``target`` is, when it is a body part) and contact
         sensors, and ``a``'s other hand's contact sensors. Call :meth:`sync` first."""
         row = self.row[id(a)]
+        plain = not target and not scene.body_parts  # a live hand's question: cached per actor and sides
+        if plain:
+            key = (row, tuple(sides))
+            cached = self._plain_masks.get(key)
+            if cached is not None:
+                return cached
         obj_use = np.ones(len(self.objects), bool)
         if target or scene.body_parts:
             for i, n in enumerate(self.object_names):
@@ -148,6 +157,10 @@ class WorldPack:
                 vol_use[owner, part.volume] = False
         sph_use = self.sph_contact.copy()
         sph_use[row] = _other_hands(a.model, tuple(sides), sph_use.shape[1])
+        if plain:
+            for m in (obj_use, vol_use, sph_use):
+                m.flags.writeable = False
+            self._plain_masks[key] = (obj_use, vol_use, sph_use)
         return obj_use, vol_use, sph_use
 
     def world_args(self, obj_use, vol_use, sph_use) -> tuple:
