@@ -224,3 +224,28 @@ def test_the_compiled_glove_frame_equals_the_step_by_step_path(with_mesh):
         assert ha.phase == hb.phase
         phases.add(ha.phase)
     assert {"approach", "contact", "holding"} <= phases
+
+
+def test_live_use_masks_follow_the_scene_structure():
+    """The cached masks of a live hand are rebuilt when objects or actors come or go
+    (the compiled cull indexes the pack with them: a stale length would read past it)."""
+    s = Scene(quality=False)
+    s.apply(parse_command("add_actor", {"name": "alice"}))
+    a = s.actors["alice"]
+    pose = a.hand_center("right")
+    s.drive_hand("alice", "right", pose, {"index_fl1": -10.0})
+    for step in range(3):
+        if step == 1:
+            s.apply(parse_command("add_object", {"name": "plate", "shape": "box",
+                                                 "params": {"extents": [0.3, 0.02, 0.3]},
+                                                 "position": (pose[:3, 3] + pose[:3, 2] * 0.06).tolist()}))
+        if step == 2:
+            s.apply(parse_command("add_actor", {"name": "bob", "position": [2.0, 0.0, 0.0]}))
+        s._pack.sync(s)
+        obj_use, vol_use, sph_use = s._pack.use_masks(s, a, ("right",), "")
+        assert obj_use.shape == (len(s._pack.objects),)
+        assert vol_use.shape == s._pack.vol_kinds.shape and sph_use.shape == s._pack.spheres.shape[:2]
+    # and the plate added after the first frames blocks the fingers
+    s.drive_hand("alice", "right", pose, {f"{f}_fl1": -90.0 for f in ("index", "middle", "ring", "pinky")})
+    assert a.hands["right"].phase == "contact"
+    assert a.q[a.model.dof("r_middle_fl1")] > -90.0
