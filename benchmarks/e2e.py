@@ -67,7 +67,7 @@ import subprocess
 import sys
 import time
 
-from _common import ROOT, format_table, load_average, machine, single_core, verdict
+from _common import ROOT, format_table, load_average, machine, single_core, stop_processes, verdict
 
 single_core()
 
@@ -129,16 +129,7 @@ def read_json_line(proc: subprocess.Popen, timeout: float = 30.0) -> dict:
     raise TimeoutError(f"{proc.args[1]}: no report within {timeout} s")
 
 
-def stop(procs) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+stop = stop_processes
 
 
 def cpu_seconds(pid: int) -> float:

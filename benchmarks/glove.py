@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import bisect
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -31,6 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from _common import stop_processes  # noqa: E402
 import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 import zmq  # noqa: E402
@@ -93,12 +93,7 @@ def measure(device: str, rate: float, frames: int, timeout: float, relay: bool) 
             got.append((t_capture, t_send, t_recv))
         got = got[warmup:]
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_processes([proc], timeout=5)
         sub.close()
         ctx.term()
         em.stop()

@@ -37,7 +37,6 @@ import math
 import os
 import random
 import re
-import signal
 import socket
 import struct
 import subprocess
@@ -50,6 +49,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from _common import stop_processes  # noqa: E402
 import msgpack  # noqa: E402
 import zmq  # noqa: E402
 
@@ -561,17 +561,8 @@ def main(argv: list[str] | None = None) -> int:
         if monitor is not None:
             monitor.join(timeout=2.0)
         alive = {p.role: p.poll() is None for p in procs}
-        outs = {}
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-            outs[p.role] = p.stderr.read()
+        stop_processes(procs)
+        outs = {p.role: p.stderr.read() for p in procs}
         emulator.stop()
         ctx.destroy(0)
     checks.append(("processes kept running", all(alive.values()), str(alive)))

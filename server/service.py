@@ -293,30 +293,28 @@ class MotionServer:
         self._events.append(event)
 
     def _send_posture(self, actor: str, t_ns: int, source: protocol.SourceFrame | None = None) -> None:
-        try:
-            frames = self.scene.posture_frames(actor, t_ns, source)
-        except ProtocolError as exc:
-            self.drops["encode_error"] += 1
-            self._limit.warn("encode", "cannot encode the posture of %s: %s", actor, exc)
-            return
+        """Publish the actor's posture now (``protocol.encode_posture``, one pass)."""
+        if self._publish(lambda: self.scene.posture_frames(actor, t_ns, source), f"the posture of {actor}"):
+            self.counts["postures_out"] += 1
+
+    def _send(self, message) -> None:
+        self._publish(lambda: protocol.encode(message), type(message).__name__)
+
+    def _publish(self, encode, what: str) -> bool:
+        """Encode and send one message on the PUB socket (True when sent); an encoding
+        error or a full socket is a counted, logged drop, never an exception."""
         try:
             # copy=True: for messages of a few kB pyzmq's zero-copy send (a Frame object and
             # its release callback per part) costs more than the copy (py-spy: 11 % of the loop)
-            self.pub.send_multipart(frames, zmq.NOBLOCK)
+            self.pub.send_multipart(encode(), zmq.NOBLOCK)
             self.counts["messages_out"] += 1
-            self.counts["postures_out"] += 1
-        except zmq.Again:
-            self.drops["pub_full"] += 1
-
-    def _send(self, message) -> None:
-        try:
-            self.pub.send_multipart(protocol.encode(message), zmq.NOBLOCK)
-            self.counts["messages_out"] += 1
+            return True
         except zmq.Again:
             self.drops["pub_full"] += 1
         except ProtocolError as exc:
             self.drops["encode_error"] += 1
-            self._limit.warn("encode", "cannot encode %s: %s", type(message).__name__, exc)
+            self._limit.warn("encode", "cannot encode %s: %s", what, exc)
+        return False
 
     # -- gloves -------------------------------------------------------------------------
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import NamedTuple
 
 import numpy as np
 
@@ -100,31 +99,6 @@ def group_tables(model: ActorModel, side: str) -> _GroupTables:
     return _GroupTables(dofs, dofs_ptr, own, own_ptr, chain, chain_ptr)
 
 
-class Primitives(NamedTuple):
-    """Obstacles as the compiled kernels take them: kinds (k,) (primitive_kernel codes),
-    params (k, 4), world poses (k, 4, 4)."""
-
-    kinds: np.ndarray
-    params: np.ndarray
-    poses: np.ndarray
-
-
-def primitive_arrays(obstacles) -> Primitives | None:
-    """The obstacles (objects, or already :class:`Primitives`) for the compiled kernels,
-    or None when one of them is not a primitive (a mesh, a composite)."""
-    if isinstance(obstacles, Primitives):
-        return obstacles
-    kinds = np.empty(len(obstacles), dtype=np.int64)
-    params = np.empty((len(obstacles), 4))
-    poses = np.empty((len(obstacles), 4, 4))
-    for i, o in enumerate(obstacles):
-        spec = primitive_spec(o)
-        if spec is None:
-            return None
-        kinds[i], params[i], poses[i] = spec
-    return Primitives(kinds, params, poses)
-
-
 def _distance(obj, points: np.ndarray) -> np.ndarray:
     """(n,) signed distances of points (n, 3) world to obj (compiled for primitives,
     equal to ``obj.query`` within 1e-12 m)."""
@@ -175,23 +149,14 @@ def blocked_fingers(a: Actor, side: str, q_goal: np.ndarray, obstacles, spheres:
     then 9 between the last free and the first blocked one, 1/64 of the move). A finger
     already inside something at its start does not move. Refreshes the actor.
 
-    ``obstacles``: objects, or :class:`Primitives` (then straight to the compiled
-    search); ``spheres`` (k, 4) static sphere sensors."""
+    ``obstacles``: objects (any shape); ``spheres`` (k, 4) static sphere sensors. The
+    numpy search: a glove frame with only primitives near the hand takes the same search
+    compiled (``live_kernel.live_step``); this one serves meshes and composites."""
     hk = hand_kinematics(a.model, side)
     wrist_R = a.frames.rotations[hk.wrist]
     wrist_p = a.frames.positions[hk.wrist]
     q0 = a.q.copy()
     q = q0.copy()
-    prims = primitive_arrays(obstacles)
-    if prims is not None:  # the compiled search (server/live_kernel.py): same answers
-        t = group_tables(a.model, side)
-        a.q, _ = live_kernel.block_groups(
-            hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint, hk.sensor_offset, hk.sensor_radius,
-            wrist_R, wrist_p, q0, np.ascontiguousarray(q_goal, float),
-            t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr, *prims,
-            np.ascontiguousarray(spheres, float).reshape(-1, 4), BLOCK_TOLERANCE, _FRACTIONS)
-        a.refresh()
-        return
     same = np.abs(q0 - q_goal) <= 1e-8 + 1e-5 * np.abs(q_goal)  # np.allclose, per DOF
     groups = [(dofs, own) for dofs, own in finger_groups(a.model, side) if not same[dofs].all()]
     if groups:
@@ -217,15 +182,11 @@ def blocked_fingers(a: Actor, side: str, q_goal: np.ndarray, obstacles, spheres:
 
 
 def touching(a: Actor, side: str, obstacles, spheres: np.ndarray) -> np.ndarray:
-    """Sensor indices of ``side`` (hand center excluded) within touch distance of anything."""
+    """Sensor indices of ``side`` (hand center excluded) within touch distance of anything
+    (the numpy companion of :func:`blocked_fingers`; ``live_kernel.sensor_gaps`` compiled)."""
     idx = side_sensor_index(a.model, side)
     idx = idx[a.contact_mask[idx]]
     s = a.spheres[idx]
-    prims = primitive_arrays(obstacles)
-    if prims is not None:
-        gap = live_kernel.sensor_gaps(np.ascontiguousarray(s[:, :3]), np.ascontiguousarray(s[:, 3]), *prims,
-                                      np.ascontiguousarray(spheres, float).reshape(-1, 4))
-        return idx[gap <= TOUCH_DISTANCE]
     gap = np.full(len(idx), np.inf)
     for o in obstacles:
         gap = np.minimum(gap, _distance(o, s[:, :3]) - s[:, 3])

@@ -210,11 +210,6 @@ class Near:
         self.kinds, self.params, self.poses = kinds, params, poses
         self.o_src, self.spheres, self.s_src = o_src, spheres, s_src
 
-    @property
-    def all_primitive(self) -> bool:
-        """True when every kept obstacle can go to the compiled kernels."""
-        return not (self.kinds == OTHER).any()
-
     def obstacles(self) -> tuple[list[Any], list[str]]:
         """The kept obstacles as posed objects, and their names."""
         objects, names = [], []

@@ -12,15 +12,21 @@ from server.objects import make_object
 from server.spatial import rpy_to_matrix
 
 
-@pytest.mark.parametrize("seed", range(5))
-def test_equals_numpy_fk(seed):
+def _posture_and_base(m, seed):
+    """A random posture within the limits and a random base pose."""
     rng = np.random.default_rng(seed)
-    m = build_model()
     lo, hi = m.dof_limits[:, 0], m.dof_limits[:, 1]
     q = lo + rng.uniform(0, 1, m.n_dofs) * (hi - lo)
     base = np.eye(4)
     base[:3, :3] = rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3))
     base[:3, 3] = rng.uniform(-2, 2, 3)
+    return q, base
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_equals_numpy_fk(seed):
+    m = build_model()
+    q, base = _posture_and_base(m, seed)
     # the batched numpy walk (a batch of one) is the reference; a single posture goes
     # through the compiled kernel
     batch = forward_kinematics(m, q[None], base[None])
@@ -33,13 +39,8 @@ def test_equals_numpy_fk(seed):
 
 @pytest.mark.parametrize("seed", range(3))
 def test_actor_state_equals_fk_spheres_and_volume_poses(seed):
-    rng = np.random.default_rng(10 + seed)
     m = build_model()
-    lo, hi = m.dof_limits[:, 0], m.dof_limits[:, 1]
-    q = lo + rng.uniform(0, 1, m.n_dofs) * (hi - lo)
-    base = np.eye(4)
-    base[:3, :3] = rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3))
-    base[:3, 3] = rng.uniform(-2, 2, 3)
+    q, base = _posture_and_base(m, 10 + seed)
     batch = forward_kinematics(m, q[None], base[None])
     state = actor_state(m, q, base)
     np.testing.assert_allclose(state.frames.positions, batch.positions[0], rtol=0, atol=1e-12)

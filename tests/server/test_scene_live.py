@@ -65,8 +65,37 @@ def reference_blocked_fingers(a, side, q_goal, obstacles, spheres):
     return q
 
 
+def _random_hand_goal(a, rng):
+    """The actor's posture with the right hand's DOFs at random within their limits."""
+    dofs = a.model.hand_dofs("right")
+    lo, hi = a.model.dof_limits[dofs, 0], a.model.dof_limits[dofs, 1]
+    q_goal = a.q.copy()
+    q_goal[dofs] = lo + rng.uniform(0.0, 1.0, len(dofs)) * (hi - lo)
+    return a.model.clamp(a.model.apply_couplings(q_goal))
+
+
+def _compiled_blocked_fingers(a, side, q_goal, obstacles, spheres):
+    """live_kernel.block_groups (the search inside live_step) on the same inputs."""
+    from server import live_kernel
+    from server.primitive_kernel import primitive_spec
+
+    hk = hand_kinematics(a.model, side)
+    t = live.group_tables(a.model, side)
+    specs = [primitive_spec(o) for o in obstacles]
+    q, _ = live_kernel.block_groups(
+        hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint, hk.sensor_offset, hk.sensor_radius,
+        a.frames.rotations[hk.wrist], a.frames.positions[hk.wrist], a.q.copy(), q_goal,
+        t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr,
+        np.array([k for k, _, _ in specs], np.int64), np.array([p for _, p, _ in specs]),
+        np.array([pose for _, _, pose in specs]), np.ascontiguousarray(spheres, float).reshape(-1, 4),
+        live.BLOCK_TOLERANCE, live._FRACTIONS)
+    a.q = q
+    a.refresh()
+
+
+@pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("seed", range(12))
-def test_batched_blocking_equals_finger_by_finger(seed):
+def test_batched_blocking_equals_finger_by_finger(seed, compiled):
     rng = np.random.default_rng(seed)
     s = Scene(quality=False)
     s.apply(parse_command("add_actor", {"name": "alice"}))
@@ -79,15 +108,11 @@ def test_batched_blocking_equals_finger_by_finger(seed):
               "frustum": {"bottom_radius": 0.04, "top_radius": 0.02, "height": 0.15}}[shape]
     s.apply(parse_command("add_object", {"name": "thing", "shape": shape, "params": params,
                                          "position": centre.tolist()}))
-    dofs = a.model.hand_dofs("right")
-    lo, hi = a.model.dof_limits[dofs, 0], a.model.dof_limits[dofs, 1]
-    q_goal = a.q.copy()
-    q_goal[dofs] = lo + rng.uniform(0.0, 1.0, len(dofs)) * (hi - lo)
-    q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
+    q_goal = _random_hand_goal(a, rng)
     obstacles = [s.get_object("thing")]
     spheres = rng.uniform(-0.02, 0.02, (3, 4)) + np.append(centre, 0.03) if seed % 3 == 0 else np.zeros((0, 4))
     expected = reference_blocked_fingers(a, "right", q_goal, obstacles, spheres)
-    live.blocked_fingers(a, "right", q_goal, obstacles, spheres)
+    (_compiled_blocked_fingers if compiled else live.blocked_fingers)(a, "right", q_goal, obstacles, spheres)
     np.testing.assert_array_equal(a.q, expected)
 
 
@@ -119,12 +144,10 @@ def test_mesh_obstacles_take_the_numpy_path_with_the_same_answers(seed):
                                                     "faces": ball.faces.tolist()},
                                          "position": centre.tolist()}))
     obstacles = [s.get_object("thing")]
-    assert live.primitive_arrays(obstacles) is None
-    dofs = a.model.hand_dofs("right")
-    lo, hi = a.model.dof_limits[dofs, 0], a.model.dof_limits[dofs, 1]
-    q_goal = a.q.copy()
-    q_goal[dofs] = lo + rng.uniform(0.0, 1.0, len(dofs)) * (hi - lo)
-    q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
+    from server.primitive_kernel import primitive_spec
+
+    assert primitive_spec(obstacles[0]) is None
+    q_goal = _random_hand_goal(a, rng)
     expected = reference_blocked_fingers(a, "right", q_goal, obstacles, np.zeros((0, 4)))
     live.blocked_fingers(a, "right", q_goal, obstacles, np.zeros((0, 4)))
     np.testing.assert_array_equal(a.q, expected)
@@ -150,8 +173,14 @@ def test_compiled_touching_equals_the_numpy_gaps(seed):
                      (np.linalg.norm(sp[:, None, :3] - spheres[None, :, :3], axis=-1)
                       - sp[:, None, 3] - spheres[None, :, 3]).min(axis=1))
     expected = idx[gap <= live.TOUCH_DISTANCE]
-    got = live.touching(a, "right", obstacles, spheres)
-    np.testing.assert_array_equal(got, expected)
+    from server import live_kernel
+    from server.primitive_kernel import primitive_spec
+
+    kind, prm, pose = primitive_spec(obstacles[0])
+    gaps = live_kernel.sensor_gaps(np.ascontiguousarray(sp[:, :3]), np.ascontiguousarray(sp[:, 3]),
+                                   np.array([kind]), prm[None], pose[None], spheres)
+    np.testing.assert_array_equal(idx[gaps <= live.TOUCH_DISTANCE], expected)
+    np.testing.assert_array_equal(live.touching(a, "right", obstacles, spheres), expected)
 
 
 def _reference_drive(s, name, side, target_world, flexion):
