@@ -2,7 +2,7 @@
 
     python benchmarks/e2e.py [--seconds 6] [--warmup 2] [--json] [--quick]
                              [--max-actors 64] [--viewers 16] [--burst] [--ceiling]
-                             [--latency-ball]
+                             [--latency-ball] [--low-latency]
 
 1. Latency: a real glove daemon (``prehension glove --device sim:?rate=120``) drives one
    actor's right hand on a real ``prehension server`` (in free space; with
@@ -12,7 +12,11 @@
    matched by ``seq`` (a second subscriber on the daemon gives ``t_send_ns``): daemon
    capture -> send; send -> the posture's ``t_ns`` (hop to the server, decode, IK and
    fingers; the server stamps ``t_ns`` just before encoding); ``t_ns`` -> receipt
-   (encode, PUB, hop to the subscriber).
+   (encode, PUB, hop to the subscriber). Run twice: as started by default, then with
+   ``--low-latency`` on the daemon and the server (a PM QoS request keeping idle CPUs
+   awake, prehension/cpu_latency.py; the request is machine-wide, so on loopback it
+   covers the subscriber too), when this user may make the request; the ratio of the
+   medians is printed.
 2. Glove-driven actors at 120 Hz, ``--viewers`` (16) viewers: for N in 1, 2, 4, 8, 16,
    24, 32, 48, 64 (up to ``--max-actors``, stopping after the first failure), one
    server with N actors ``a<i>`` (1.5 m apart in y), a ball ``b<i>`` (sphere, r 0.04 m)
@@ -52,6 +56,8 @@ here) and the whole box's CPU busy fraction.
 each glove frame into a pre-built posture with no motion work: the largest N it passes
 is the harness's own ceiling on this box (generator + viewers + a trivial server).
 
+``--low-latency``: parts 2 and 3 with ``prehension server --low-latency`` as well.
+
 Every process is real and on 127.0.0.1; every loop is bounded in time.
 Exit status 0 whatever the figures (MISS is printed; benchmarks/README.md).
 """
@@ -82,6 +88,8 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 HERE = ROOT / "benchmarks"
 GLOVE_RATE = 120.0
 TICK_RATE = 60.0
+#: ``--low-latency``: every server this run starts (parts 2 and 3) holds the PM QoS request
+LOW_LATENCY = False
 SPACING_M = 1.5
 BALL_RADIUS_M = 0.04
 GLOVE_COUNTS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
@@ -177,15 +185,18 @@ def _plain(value):
     return value
 
 
-def server(ctx, rate=TICK_RATE, relay=False):
-    """A real ``prehension server`` (or, with ``relay``, the no-op ``_e2e_relay.py``)."""
+def server(ctx, rate=TICK_RATE, relay=False, low_latency=None):
+    """A real ``prehension server`` (or, with ``relay``, the no-op ``_e2e_relay.py``);
+    ``low_latency`` None: as ``--low-latency`` of this run says."""
+    low_latency = LOW_LATENCY if low_latency is None else low_latency
     pub, cmd = f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}"
     if relay:
         proc = subprocess.Popen([sys.executable, str(HERE / "_e2e_relay.py"), "--bind-pub", pub, "--bind-cmd", cmd,
                                  "--rate", str(rate)], env=ENV, cwd=ROOT, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
     else:
-        proc = start("server", "--bind-pub", pub, "--bind-cmd", cmd, "--rate", str(rate))
+        proc = start("server", "--bind-pub", pub, "--bind-cmd", cmd, "--rate", str(rate),
+                     *(["--low-latency"] if low_latency else []))
     client = Client(ctx, cmd)
     client.call("ping")  # answered once the server has loaded its kernels
     return proc, pub, client
@@ -206,10 +217,11 @@ def pct(values, scale=1.0) -> dict:
 # -- 1. latency ------------------------------------------------------------------------
 
 
-def latency(ctx, seconds: float, ball: bool = False) -> dict:
-    proc, pub, c = server(ctx)
+def latency(ctx, seconds: float, ball: bool = False, low_latency: bool = False) -> dict:
+    proc, pub, c = server(ctx, low_latency=low_latency)
     glove_ep = f"tcp://127.0.0.1:{free_port()}"
-    glove = start("glove", "--device", "sim:?rate=120", "--name", "g0", "--bind", glove_ep)
+    glove = start("glove", "--device", "sim:?rate=120", "--name", "g0", "--bind", glove_ep,
+                  *(["--low-latency"] if low_latency else []))
     procs = [proc, glove]
     socks = []
     try:
@@ -249,7 +261,7 @@ def latency(ctx, seconds: float, ball: bool = False) -> dict:
         matched = [(sends[r[0]], r[2] - sends[r[0]], r[3]) for r in rows if r[0] in sends]
         total = [r[1] for r in rows]
         stats = c.call("stats")
-        return {"frames": len(rows), "ball": ball, "latency_ms": pct(total, 1e-6),
+        return {"frames": len(rows), "ball": ball, "low_latency": low_latency, "latency_ms": pct(total, 1e-6),
                 "breakdown_ms": {"daemon_capture_to_send": pct([m[0] for m in matched], 1e-6),
                                  "send_to_posture_stamp": pct([m[1] for m in matched], 1e-6),
                                  "posture_stamp_to_receipt": pct([m[2] for m in matched], 1e-6),
@@ -465,11 +477,29 @@ def main() -> int:
                     help="part 1 with a ball where the hand grasps (contacts and a live hold, as in part 2)")
     ap.add_argument("--ceiling", action="store_true",
                     help="also run part 2 against _e2e_relay.py (no motion work): the harness's own ceiling")
+    ap.add_argument("--low-latency", action="store_true",
+                    help="parts 2 and 3 with the servers' --low-latency too (part 1 runs both ways anyway)")
     args = ap.parse_args()
+    global LOW_LATENCY
+    LOW_LATENCY = args.low_latency
+    from prehension.cpu_latency import CpuLatencyError, CpuLatencyRequest
+
+    try:
+        CpuLatencyRequest(0).release()
+        can_hold = True
+    except CpuLatencyError as exc:
+        can_hold = False
+        if args.low_latency:
+            log(f"--low-latency: {exc}")
+            return 2
+        log(f"latency with --low-latency not measured: {exc}")
     ctx = zmq.Context()
     log("latency: real daemon -> server -> subscriber")
     lat = latency(ctx, args.seconds, ball=args.latency_ball)
     out = {"machine": machine(), "load": load_average(), "latency": lat}
+    if can_hold:
+        log("latency again, daemon and server with --low-latency")
+        out["latency_low_latency"] = latency(ctx, args.seconds, ball=args.latency_ball, low_latency=True)
     if not args.quick:
         log(f"glove-driven actors at {GLOVE_RATE:.0f} Hz, {args.viewers} viewers")
         g_best, g_trail, g_invalid = largest(
@@ -491,24 +521,37 @@ def main() -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    m = lat["latency_ms"]
-    rows = [["latency median (ms)", m["median"] if m["median"] is not None else "-", "<= 1",
-             verdict(m["median"] if m["median"] is not None else float("nan"), 1.0, higher_is_better=False)],
-            ["latency p99 (ms)", m["p99"] if m["p99"] is not None else "-", "<= 5",
-             verdict(m["p99"] if m["p99"] is not None else float("nan"), 5.0, higher_is_better=False)]]
+    rows = []
+    for key, label in (("latency", ""), ("latency_low_latency", ", --low-latency")):
+        if key not in out:
+            continue
+        m = out[key]["latency_ms"]
+        rows += [[f"latency median (ms){label}", m["median"] if m["median"] is not None else "-", "<= 1",
+                  verdict(m["median"] if m["median"] is not None else float("nan"), 1.0, higher_is_better=False)],
+                 [f"latency p99 (ms){label}", m["p99"] if m["p99"] is not None else "-", "<= 5",
+                  verdict(m["p99"] if m["p99"] is not None else float("nan"), 5.0, higher_is_better=False)]]
     if not args.quick:
         note = " (last run INVALID: the harness fell behind)" if out["glove_run_invalid"] else ""
+        note += ", --low-latency" if args.low_latency else ""
         rows += [[f"glove-driven actors at 120 Hz, {args.viewers} viewers{note}", out["glove_actors_120hz"], ">= 32",
                   verdict(out["glove_actors_120hz"], 32, higher_is_better=True)],
-                 [f"scripted actors at 60 Hz, {args.viewers} viewers", out["scripted_actors_60hz"], ">= 64",
+                 [f"scripted actors at 60 Hz, {args.viewers} viewers{', --low-latency' if args.low_latency else ''}",
+                  out["scripted_actors_60hz"], ">= 64",
                   verdict(out["scripted_actors_60hz"], 64, higher_is_better=True)]]
     print(f"# end to end, {machine()}, load {load_average():.1f}, {lat['frames']} latency frames"
           f"{' (ball in reach)' if lat['ball'] else ' (free space)'}")
     print(format_table(["figure", "value", "target", ""], rows))
-    b = lat["breakdown_ms"]
-    print("latency breakdown (median / p99 ms): " + ", ".join(
-        f"{k} {v['median']:.3f} / {v['p99']:.3f}" for k, v in b.items()
-        if isinstance(v, dict) and v["median"] is not None) + f" ({b['frames_matched']} frames matched)")
+    for key, label in (("latency", ""), ("latency_low_latency", ", --low-latency")):
+        if key not in out:
+            continue
+        b = out[key]["breakdown_ms"]
+        print(f"latency breakdown{label} (median / p99 ms): " + ", ".join(
+            f"{k} {v['median']:.3f} / {v['p99']:.3f}" for k, v in b.items()
+            if isinstance(v, dict) and v["median"] is not None) + f" ({b['frames_matched']} frames matched)")
+    if "latency_low_latency" in out and lat["latency_ms"]["median"] and \
+            out["latency_low_latency"]["latency_ms"]["median"]:
+        print(f"latency median, default / --low-latency: "
+              f"{lat['latency_ms']['median'] / out['latency_low_latency']['latency_ms']['median']:.2f}x")
     if not args.quick:
         print("glove-driven runs:")
         for r in out["glove_trail"]:

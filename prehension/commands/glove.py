@@ -19,6 +19,7 @@ import threading
 import time
 from typing import Any
 
+from prehension import cpu_latency
 from prehension.cli import CliError, positive_float
 
 EMULATED = ("5dt16", "5dt5", "cyberglove", "fastrak", "text")
@@ -42,6 +43,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="this daemon's identity in --keys DIR (default glove)")
     parser.add_argument("--record", metavar="FILE", help="also write every published frame to FILE (replay:FILE)")
     parser.add_argument("--sndhwm", type=int, default=8, help="frames queued per subscriber (default 8)")
+    parser.add_argument("--low-latency", action="store_true", help=cpu_latency.HELP)
     parser.add_argument("--tracker-stale", type=positive_float, default=0.25, metavar="S",
                         help="tracker samples older than S seconds are not used (default 0.25)")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
@@ -157,12 +159,20 @@ def run_daemon(args: argparse.Namespace) -> int:
         except Exception as exc:  # protocol.ValidationError for a bad --name
             sock.close()
             raise CliError(f"--name {args.name!r}: {exc}") from None
+        try:
+            qos = cpu_latency.hold_for_cli(args.low_latency)
+        except CliError:
+            sock.close()
+            raise
         _stop_on_signals(daemon.stop)
-        logging.getLogger("glove_daemon").info("publishing hand/%s on %s", args.name, args.bind)
+        logging.getLogger("glove_daemon").info("publishing hand/%s on %s%s", args.name, args.bind,
+                                               ", low latency (idle CPUs kept awake)" if qos else "")
         try:
             daemon.run()
         finally:
             sock.close()
+            if qos is not None:
+                qos.release()
     finally:
         if record is not None:
             record.close()

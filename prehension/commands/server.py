@@ -9,6 +9,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+from prehension import cpu_latency
 from prehension.cli import CliError, positive_float
 
 
@@ -18,7 +19,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                           "publishes model/, posture/, scene and event messages, and takes commands "
                           "(see docs/commands.md). Stop with Ctrl-C or SIGTERM.")
     parser.add_argument("--config", metavar="FILE", help="TOML file with any of the options below "
-                        "(bind_pub, bind_cmd, rate, scenario, snapshot, insecure, keys, [gloves] name = endpoint)")
+                        "(bind_pub, bind_cmd, rate, scenario, snapshot, insecure, keys, low_latency, [gloves] name = endpoint)")
     parser.add_argument("--bind-pub", metavar="ENDPOINT", help="PUB socket (default tcp://127.0.0.1:7302)")
     parser.add_argument("--bind-cmd", metavar="ENDPOINT", help="ROUTER socket for commands (default tcp://127.0.0.1:7303)")
     parser.add_argument("--glove", action="append", default=[], metavar="NAME=ENDPOINT",
@@ -33,6 +34,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keys", metavar="DIR", help="CurveZMQ keys (prehension keys generate DIR): only "
                         "DIR/clients/*.key may subscribe or send commands; gloves are reached with "
                         "DIR/server.key_secret and the daemon's DIR/<glove>.key or DIR/glove.key")
+    parser.add_argument("--low-latency", action="store_true", help=cpu_latency.HELP)
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
 
 
@@ -60,6 +62,7 @@ def _settings(args: argparse.Namespace) -> dict:
         "scenario": args.scenario or cfg.get("scenario"),
         "keys": args.keys or cfg.get("keys"),
         "snapshot": args.snapshot or cfg.get("snapshot"),
+        "low_latency": bool(args.low_latency or cfg.get("low_latency", False)),
     }
 
 
@@ -103,13 +106,22 @@ def run(args: argparse.Namespace) -> int:
         reply = service.handle(protocol.Request(0, "run_scenario", {"scenario": text, "filename": settings["scenario"]}))
         if reply is None or not reply.ok:
             raise CliError(f"scenario refused: {reply.error.message if reply else 'no reply'}")
+    try:
+        qos = cpu_latency.hold_for_cli(settings["low_latency"])
+    except CliError:
+        service.close()
+        raise
     service.warm_up()
     signal.signal(signal.SIGTERM, lambda *_: service.stop())
     signal.signal(signal.SIGINT, lambda *_: service.stop())
     print(f"motion server: publishing on {service.pub_endpoint}, commands on {service.cmd_endpoint}, "
           f"{settings['rate']:g} Hz, {'CURVE keys ' + settings['keys'] if keys else 'no keys'}, gloves: {', '.join(f'{k}={v}' for k, v in settings['gloves'].items()) or 'none'}"
           + (f", snapshot {settings['snapshot']} ({'restored ' + restored.summary() if restored else 'new'})"
-             if settings["snapshot"] else ""),
-          file=sys.stderr, flush=True)
-    service.run()
+             if settings["snapshot"] else "")
+          + (", low latency (idle CPUs kept awake)" if qos else ""), file=sys.stderr, flush=True)
+    try:
+        service.run()
+    finally:
+        if qos is not None:
+            qos.release()
     return 0
