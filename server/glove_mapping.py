@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from server.errors import ServerError
 from server.model import FINGER_NAMES, LIMITS_DEG
@@ -64,12 +65,36 @@ class GloveMapping:
 
     fl3_per_fl2: float = FL3_PER_FL2
     palm_offset: np.ndarray = field(default_factory=lambda: _IDENTITY)
+    _tables: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def drive(self, values, base: np.ndarray) -> GloveDrive:
         """The whole mapping of one frame (values checked once): the service's call."""
         v = _check(values)
         clipped = [min(90.0, max(0.0, x)) for x in v[:10]]
         return GloveDrive(self._target(v, base), self._flexion(clipped), 1.0 - sum(clipped) / 900.0)
+
+    def body_goal(self, values: np.ndarray, model, side: str, q: np.ndarray, fingers: bool = True
+                  ) -> tuple[np.ndarray, np.ndarray | None, float]:
+        """What :meth:`drive` gives, in the form the live hand takes it, in one compiled
+        call (the service's path for every glove frame): (hand-center target (4, 4) in
+        the actor's body frame, the whole posture goal (n,) degrees: ``q`` with this
+        side's driven finger DOFs set, couplings applied, clamped to the limits, or None
+        when not ``fingers``, openness). Equal to ``drive`` followed by
+        ``Scene.drive_hand``'s own conversion (tested). ``values``: the Hand's (16,)
+        float array; GloveMappingError for a wrong shape or a non-finite value."""
+        if type(values) is not np.ndarray or values.shape != (16,) or values.dtype.kind != "f":
+            _check(values)  # the message for what is wrong; a valid sequence continues below
+            values = np.asarray(values, float)
+        key = (id(model), side)
+        t = self._tables.get(key)
+        if t is None:
+            t = self._tables[key] = (model, _goal_tables(model, side, self.fl3_per_fl2),
+                                     np.ascontiguousarray(self.palm_offset, dtype=float), self._identity_offset)
+        _, tables, offset, identity = t
+        target, goal, openness, ok = _glove_goal(values, np.asarray(q, float), *tables, offset, identity, fingers)
+        if not ok:
+            raise GloveMappingError("glove frame has non-finite values")
+        return target, (goal if fingers else None), openness
 
     def hand_target(self, values, base: np.ndarray) -> np.ndarray:
         """(4, 4) world pose of the hand-center target from the palm values."""
@@ -111,6 +136,59 @@ class GloveMapping:
 
 _IDENTITY = np.eye(4)
 _IDENTITY.flags.writeable = False
+
+
+def _goal_tables(model, side: str, ratio: float) -> tuple:
+    """``_glove_goal``'s per-model tables for one side: the 15 driven DOF indices
+    (fl1, fl2, fl3 per finger in glove order), their flexed ends, the fl3 ratio, the
+    couplings (destination, source, ratio) and the DOF limits."""
+    from server.model import PREFIX
+
+    dofs = np.array([model.dof(PREFIX[side] + name) for name in DRIVEN_DOFS], np.int64).reshape(5, 3)
+    ends = np.array([_FL1_END, _FL2_END, _FL3_END], float).T.copy()  # (5, 3)
+    cpl = model._couplings
+    return (dofs, ends, float(ratio), np.array([c[0] for c in cpl], np.int64), np.array([c[1] for c in cpl], np.int64),
+            np.array([c[2] for c in cpl], float), np.ascontiguousarray(model.dof_limits[:, 0], dtype=float),
+            np.ascontiguousarray(model.dof_limits[:, 1], dtype=float))
+
+
+@njit(cache=True)
+def _glove_goal(values, q, dofs, ends, ratio, cpl_dst, cpl_src, cpl_ratio, lo, hi, offset, identity, fingers):
+    """The body-frame hand-center target, posture goal, openness and "all finite" of
+    one glove frame (GloveMapping.body_goal): the arithmetic of _target and _flexion,
+    ActorModel.apply_couplings and clamp, compiled."""
+    total = 0.0
+    for i in range(16):
+        total += values[i]
+    target = np.eye(4)
+    goal = q.copy()
+    if not np.isfinite(total):
+        return target, goal, 0.0, False
+    d2r = np.pi / 180.0
+    r, p, y = values[15] * d2r, values[14] * d2r, values[13] * d2r  # roll, elevation, azimuth (Z-Y-X)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    palm = np.eye(4)
+    palm[0, 0], palm[0, 1], palm[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    palm[1, 0], palm[1, 1], palm[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    palm[2, 0], palm[2, 1], palm[2, 2] = -sp, cp * sr, cp * cr
+    palm[0, 3], palm[1, 3], palm[2, 3] = values[10], values[11], values[12]
+    target = palm if identity else palm @ offset
+    clipped_sum = 0.0
+    for k in range(5):
+        c1 = min(90.0, max(0.0, float(values[2 * k])))
+        c2 = min(90.0, max(0.0, float(values[2 * k + 1])))
+        clipped_sum += c1 + c2
+        if fingers:
+            fl2 = c2 / 90.0 * ends[k, 1]
+            goal[dofs[k, 0]] = c1 / 90.0 * ends[k, 0]
+            goal[dofs[k, 1]] = fl2
+            goal[dofs[k, 2]] = max(ends[k, 2], min(0.0, ratio * fl2))
+    if fingers:
+        for c in range(cpl_dst.shape[0]):
+            goal[cpl_dst[c]] = min(max(cpl_ratio[c] * goal[cpl_src[c]], lo[cpl_dst[c]]), hi[cpl_dst[c]])
+        for i in range(goal.shape[0]):
+            goal[i] = min(max(goal[i], lo[i]), hi[i])
+    return target, goal, 1.0 - clipped_sum / 900.0, True
 _DRIVEN_BY_FINGER = tuple(tuple(f"{finger}_fl{k}" for k in (1, 2, 3)) for finger in FINGER_ORDER)
 
 

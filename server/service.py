@@ -205,6 +205,9 @@ class MotionServer:
         scene.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.03},
                                                  "position": (hc[:3, 3] + 0.04 * hc[:3, 2]).tolist()}))
         scene.drive_hand("warm", "right", hc, {"index_fl1": -60.0, "thumb_fl1": -30.0})
+        glove = np.zeros(16, np.float32)  # a glove frame as a Hand holds it (float32)
+        glove[10:13] = scene.actors["warm"].base_inverse[:3] @ np.append(hc[:3, 3], 1.0)
+        scene.drive_glove("warm", "right", glove, GloveMapping())
 
     def run(self, duration: float | None = None) -> None:
         # Everything alive now (modules, compiled kernels, the restored scene) stays:
@@ -376,9 +379,8 @@ class MotionServer:
             return
         actor, side = g.attached
         try:
-            drive = g.mapping.drive(msg.values, self.scene.actors[actor].base)
-            self.scene.drive_hand(actor, side, drive.target, drive.flexion)
-            self._live_hold(actor, side, drive.openness)
+            openness = self.scene.drive_glove(actor, side, msg.values, g.mapping)
+            self._live_hold(actor, side, openness)
         except (SceneError, GloveMappingError, KeyError) as exc:
             self.drops["glove_drive_error"] += 1
             self._limit.warn("drive", "glove %s cannot drive %s/%s: %s", msg.glove, actor, side, exc)

@@ -209,12 +209,7 @@ class Scene:
         Raises SceneError ``busy`` while the hand is in an automatic action.
         Returns ``{"phase", "ik_success", "position_error_m", "active"}``.
         """
-        a = self._actor(actor)
-        if side not in SIDES:
-            raise SceneError("bad_request", f"side must be left or right, got {side!r}")
-        hand = a.hands[side]
-        if hand.busy():
-            raise SceneError("busy", f"{actor}'s {side} hand is {hand.phase}")
+        a, hand = self._live_hand(actor, side)
         target = np.asarray(hand_center_world, float)
         if target.shape != (4, 4) or not math.isfinite(target.sum()):
             raise SceneError("bad_request", "hand_center_world must be a finite (4, 4) pose")
@@ -242,13 +237,43 @@ class Scene:
             q_goal = a.q.copy()
             q_goal[hand_dofs] = goal
             q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
+        pe, oe = self._live_frame(a, side, hand, a.base_inverse @ target, q_goal)
+        return {"phase": hand.phase, "ik_success": a.ik[side].reached(pe, oe), "position_error_m": float(pe),
+                "active": [a.model.sensor_names[i] for i in (hand.active if hand.active is not None else [])]}
+
+    def drive_glove(self, actor: str, side: str, values: np.ndarray, mapping) -> float:
+        """One glove frame: :meth:`drive_hand` toward what ``mapping``
+        (a server.glove_mapping.GloveMapping) makes of the glove's 16 ``values``,
+        the conversion compiled (GloveMapping.body_goal: the same posture as
+        ``drive_hand(actor, side, *mapping.drive(values, base)[:2])``, tested).
+        Returns the glove's openness (0 fist … 1 flat) for the live hold/release.
+        SceneError as drive_hand; GloveMappingError for bad values."""
+        a, hand = self._live_hand(actor, side)
+        target_body, q_goal, openness = mapping.body_goal(values, a.model, side, a.q, hand.phase != "holding")
+        self._live_frame(a, side, hand, target_body, q_goal)
+        return openness
+
+    def _live_hand(self, actor: str, side: str):
+        a = self._actor(actor)
+        if side not in SIDES:
+            raise SceneError("bad_request", f"side must be left or right, got {side!r}")
+        hand = a.hands[side]
+        if hand.busy():
+            raise SceneError("busy", f"{actor}'s {side} hand is {hand.phase}")
+        return a, hand
+
+    def _live_frame(self, a: Actor, side: str, hand, target_body: np.ndarray, q_goal: np.ndarray | None
+                    ) -> tuple[float, float]:
+        """The live hand's frame toward ``target_body`` (4, 4, body frame) and the
+        posture goal ``q_goal`` (None: a holding hand keeps its fingers); returns the
+        IK's position (m) and orientation (rad) errors."""
         # One compiled call (server/live_kernel.py live_step): arm IK (ArmIK.track), the
         # actor's state, what is near the hand, the finger search, touching.
         self._pack.sync(self)
         masks = self._pack.use_masks(self, a, (side,), "")
         L = a.model.hand_length
         (pe, oe, _, _), touching, fallback = live.live_step(
-            a, side, a.base_inverse @ target, q_goal, self._pack, masks, REACH_PER_L * L, REACH_MARGIN_PER_L * L)
+            a, side, target_body, q_goal, self._pack, masks, REACH_PER_L * L, REACH_MARGIN_PER_L * L)
         if fallback is not None:  # a mesh or composite near the hand: the numpy finger search
             near = Near(self._pack, *fallback)
             obstacles = near.obstacles()[0]
@@ -259,8 +284,7 @@ class Scene:
             hand.phase = "contact" if touching.size else "approach"
         self._follow(a.name)
         self._changed = True
-        return {"phase": hand.phase, "ik_success": a.ik[side].reached(pe, oe), "position_error_m": float(pe),
-                "active": [a.model.sensor_names[i] for i in (hand.active if hand.active is not None else [])]}
+        return pe, oe
 
     def live_hold(self, actor: str, side: str, release: bool = False) -> str | None:  # noqa: C901
         """A live (glove-driven) hand takes hold of what its sensors grasp, or lets go.
@@ -1016,12 +1040,17 @@ class Scene:
                 bp.obj.pose = owner.volume_pose[bp.volume] @ bp.local
                 bp.version = owner.version
                 self._changed = True
-        for name, holders in self.held_by.items():
-            if not holders or name in self.body_parts:
-                continue
-            actor, side = holders[0]
-            if moved is not None and actor != moved:
-                continue
+        if moved is not None:  # a glove frame: only what this actor's own hands hold
+            a = self.actors.get(moved)
+            held = [] if a is None else [(h.object, (moved, side)) for side, h in a.hands.items()
+                                         if h.object is not None and h.relative is not None]
+        else:
+            held = [(name, holders[0]) for name, holders in self.held_by.items() if holders]
+        for name, primary in held:
+            holders = self.held_by.get(name)
+            if name in self.body_parts or not holders or holders[0] != primary:
+                continue  # a body part follows its owner; an object follows its primary holder only
+            actor, side = primary
             a = self.actors.get(actor)
             h = a.hands[side] if a else None
             if h is None or h.relative is None:

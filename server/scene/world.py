@@ -16,6 +16,7 @@ actors in ``Scene.actors`` order, each with its model's body volumes and sensors
 
 from __future__ import annotations
 
+import operator
 from functools import lru_cache
 from typing import Any
 
@@ -59,21 +60,26 @@ class WorldPack:
     def sync(self, scene) -> None:
         """Bring the arrays up to date with ``scene`` (cost: O(rows) identity checks,
         plus the rows that changed)."""
+        # every glove frame asks: the comparisons run in C (list and tuple equality, map),
+        # the Python loops only over rows known to have changed
         names = scene.object_names()
         if names != self.object_names:
             self._rebuild_objects(scene, names)
         else:
-            for i, obj in enumerate(self.objects):
-                if obj._pose is not self._object_refs[i]:
-                    self._object_row(i, obj)
+            poses = [obj._pose for obj in self.objects]
+            if not all(map(operator.is_, poses, self._object_refs)):
+                for i, obj in enumerate(self.objects):
+                    if poses[i] is not self._object_refs[i]:
+                        self._object_row(i, obj)
         actors = tuple(scene.actors.values())
         if actors != self.actors:  # Actor has no __eq__: identity, compared in C
             self._rebuild_actors(actors)
         else:
-            versions = self._versions
-            for i, a in enumerate(actors):
-                if a.version != versions[i]:
-                    self._actor_row(i, a)
+            versions = [a.version for a in actors]
+            if versions != self._versions:
+                for i, a in enumerate(actors):
+                    if versions[i] != self._versions[i]:
+                        self._actor_row(i, a)
 
     # -- objects ------------------------------------------------------------------------
 

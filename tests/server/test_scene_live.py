@@ -278,3 +278,41 @@ def test_live_use_masks_follow_the_scene_structure():
     s.drive_hand("alice", "right", pose, {f"{f}_fl1": -90.0 for f in ("index", "middle", "ring", "pinky")})
     assert a.hands["right"].phase == "contact"
     assert a.q[a.model.dof("r_middle_fl1")] > -90.0
+
+
+def test_drive_glove_equals_drive_hand_of_the_mapped_frame():
+    """The service's glove path (Scene.drive_glove: the mapping compiled, the target
+    straight into the body frame) against drive_hand of GloveMapping.drive, for an
+    actor turned and moved off the origin, over a reach-grasp-release cycle."""
+    from glove_daemon.motion import OBJECT_POSITION, reach_grasp_release
+    from server.glove_mapping import GloveMapping
+
+    def scene():
+        s = Scene(quality=False)
+        s.apply(parse_command("add_actor", {"name": "alice", "position": [0.4, -1.0, 0.0], "yaw": 40}))
+        centre = (s.actors["alice"].base @ np.append(OBJECT_POSITION, 1.0))[:3]
+        s.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.04},
+                                             "position": centre.tolist()}))
+        return s
+
+    glove, ref = scene(), scene()
+    mapping = GloveMapping(fl3_per_fl2=0.8)
+    base = ref.actors["alice"].base
+    phases = []
+    for k in range(0, 480, 4):
+        pose = reach_grasp_release(k / 120, 4.0)
+        v = np.concatenate([pose.flexion * 90.0, pose.position, pose.angles]).astype(np.float32)
+        openness = glove.drive_glove("alice", "right", v, mapping)
+        d = mapping.drive(v, base)
+        ref.drive_hand("alice", "right", d.target, d.flexion)
+        assert openness == pytest.approx(d.openness, abs=1e-12)
+        a, b = glove.actors["alice"], ref.actors["alice"]
+        # the same frame up to rounding: drive_hand's target goes world and back (base⁻¹ @ base)
+        np.testing.assert_allclose(a.q, b.q, atol=1e-6, err_msg=f"frame {k}")
+        ha, hb = a.hands["right"], b.hands["right"]
+        assert ha.phase == hb.phase and np.array_equal(ha.active, hb.active), k
+        for s in (glove, ref):
+            s.live_hold("alice", "right", release=openness >= 0.8)
+        assert ha.phase == hb.phase and ha.object == hb.object
+        phases.append(ha.phase)
+    assert {"approach", "contact", "holding"} <= set(phases)
