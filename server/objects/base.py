@@ -242,14 +242,20 @@ class SolidObject:
 
     @property
     def local_center(self) -> np.ndarray:
-        """(3,) centre of the local bounding box, local frame (the origin for primitives)."""
-        b = self._local_bounds()
-        return 0.5 * (b[0] + b[1])
+        """(3,) centre of the local bounding box, local frame (the origin for primitives).
+        Read-only; computed once (an object's shape never changes after creation)."""
+        c = self.__dict__.get("_local_center")
+        if c is None:
+            b = self._local_bounds()
+            c = self._local_center = 0.5 * (b[0] + b[1])
+            c.flags.writeable = False
+        return c
 
     @property
     def center(self) -> np.ndarray:
         """(3,) world position of the object's centre (local bounding-box centre)."""
-        return self.to_world(self.local_center[None])[0]
+        p = self._pose  # R c + t: a (3,) point needs no (1, 3) batch (every glove frame asks)
+        return p[:3, :3] @ self.local_center + p[:3, 3]
 
     @property
     def bounding_radius(self) -> float:

@@ -1057,7 +1057,7 @@ class Scene:
                 continue
             pose = a.hand_center(side) @ h.relative
             obj = self.objects[name]
-            if not np.array_equal(pose, obj.pose):
+            if not (pose == obj._pose).all():  # np.array_equal's checks, without its overhead
                 obj.pose = pose
                 self._changed = True
 
