@@ -53,6 +53,9 @@ PUB_HWM = 1000
 WAIT_TIMEOUT_S = 30.0
 #: The live hand lets go of what it holds when the glove opens past this (0 fist … 1 flat).
 RELEASE_OPENNESS = 0.8
+_NOBLOCK_MORE = int(zmq.NOBLOCK | zmq.SNDMORE)  # plain ints: no enum arithmetic per send or read
+_NOBLOCK = int(zmq.NOBLOCK)
+_EVENTS, _POLLIN = int(zmq.EVENTS), int(zmq.POLLIN)
 
 
 class ServiceError(ServerError):
@@ -307,9 +310,14 @@ class MotionServer:
         """Encode and send one message on the PUB socket (True when sent); an encoding
         error or a full socket is a counted, logged drop, never an exception."""
         try:
+            topic, payload = encode()
             # copy=True: for messages of a few kB pyzmq's zero-copy send (a Frame object and
-            # its release callback per part) costs more than the copy (py-spy: 11 % of the loop)
-            self.pub.send_multipart(encode(), zmq.NOBLOCK)
+            # its release callback per part) costs more than the copy (py-spy: 11 % of the loop).
+            # Two sends with int flags rather than send_multipart: its Flag-enum arithmetic
+            # per part cost more than the sends (1.7 vs 3.2 µs). A PUB never refuses a part
+            # (at its high-water mark it drops whole messages), so the pair stays whole.
+            self.pub.send(topic, _NOBLOCK_MORE)
+            self.pub.send(payload, _NOBLOCK)
             self.counts["messages_out"] += 1
             return True
         except zmq.Again:
@@ -341,10 +349,10 @@ class MotionServer:
         for _ in range(MAX_GLOVE_FRAMES_PER_POLL):
             # ask before each read instead of reading until zmq.Again: a raised and caught
             # exception per poll cost ~7 % of the loop (py-spy)
-            if not self.sub.get(zmq.EVENTS) & zmq.POLLIN:
+            if not self.sub.get(_EVENTS) & _POLLIN:
                 break
             try:
-                frames = self.sub.recv_multipart(zmq.NOBLOCK, copy=True)
+                frames = self.sub.recv_multipart(_NOBLOCK, copy=True)
             except zmq.Again:
                 break
             self.counts["glove_frames_in"] += 1

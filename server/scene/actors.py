@@ -4,7 +4,7 @@ grasped as objects (docs/scenes.md). World frame metres, Z up; postures in degre
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -81,12 +81,19 @@ class HandTimeline:
     pre: np.ndarray | None = None  # (11,) arm degrees at the pre-grasp pose (retreat path)
     reserved: bool = False  # a job will use this hand later (handshake)
     live: bool = False  # holding because a glove-driven hand closed on the object
+    _state: protocol.HandState | None = field(default=None, init=False, repr=False, compare=False)
 
     def busy(self) -> bool:
         return self.reserved or self.phase not in ("idle", "holding", "approach", "contact")
 
     def state(self) -> protocol.HandState:
-        return protocol.HandState(self.phase, self.object, self.strategy)
+        """The hand's protocol.HandState; the same object while phase, object and
+        strategy stay the same (every posture carries it; it changes a few times a grasp)."""
+        kept = self._state
+        if kept is None or kept.phase is not self.phase or kept.object is not self.object \
+                or kept.strategy is not self.strategy:
+            kept = self._state = protocol.HandState(self.phase, self.object, self.strategy)
+        return kept
 
 
 class Actor:
