@@ -75,26 +75,27 @@ class GloveMapping:
 
     def body_goal(self, values: np.ndarray, model, side: str, q: np.ndarray, fingers: bool = True
                   ) -> tuple[np.ndarray, np.ndarray | None, float]:
-        """What :meth:`drive` gives, in the form the live hand takes it, in one compiled
-        call (the service's path for every glove frame): (hand-center target (4, 4) in
-        the actor's body frame, the whole posture goal (n,) degrees: ``q`` with this
-        side's driven finger DOFs set, couplings applied, clamped to the limits, or None
-        when not ``fingers``, openness). Equal to ``drive`` followed by
-        ``Scene.drive_hand``'s own conversion (tested). ``values``: the Hand's (16,)
-        float array; GloveMappingError for a wrong shape or a non-finite value."""
-        if type(values) is not np.ndarray or values.shape != (16,) or values.dtype.kind != "f":
-            _check(values)  # the message for what is wrong; a valid sequence continues below
-            values = np.asarray(values, float)
+        """What :meth:`drive` gives, in the form the live hand takes it, compiled: (the
+        hand-center target (4, 4) in the actor's body frame, the whole posture goal (n,)
+        degrees: ``q`` with this side's driven finger DOFs set, couplings applied,
+        clamped to the limits, or None when not ``fingers``, openness). Equal to
+        ``drive`` followed by ``Scene.drive_hand``'s own conversion (tested); the
+        service's glove frames take the same kernel inside ``live_kernel.glove_step``.
+        GloveMappingError for values of a wrong shape or not finite."""
+        values = check_values(values)
+        target, goal, openness, _ = _glove_goal(values, np.asarray(q, float), *self.kernel_tables(model, side),
+                                                fingers)
+        return target, (goal if fingers else None), openness
+
+    def kernel_tables(self, model, side: str) -> tuple:
+        """``_glove_goal``'s arguments after (values, q) for ``model``'s hand ``side``:
+        built once per model and side."""
         key = (id(model), side)
         t = self._tables.get(key)
-        if t is None:
-            t = self._tables[key] = (model, _goal_tables(model, side, self.fl3_per_fl2),
-                                     np.ascontiguousarray(self.palm_offset, dtype=float), self._identity_offset)
-        _, tables, offset, identity = t
-        target, goal, openness, ok = _glove_goal(values, np.asarray(q, float), *tables, offset, identity, fingers)
-        if not ok:
-            raise GloveMappingError("glove frame has non-finite values")
-        return target, (goal if fingers else None), openness
+        if t is None or t[0] is not model:
+            t = self._tables[key] = (model, _goal_tables(model, side, self.fl3_per_fl2)
+                                     + (np.ascontiguousarray(self.palm_offset, dtype=float), self._identity_offset))
+        return t[1]
 
     def hand_target(self, values, base: np.ndarray) -> np.ndarray:
         """(4, 4) world pose of the hand-center target from the palm values."""
@@ -190,6 +191,17 @@ def _glove_goal(values, q, dofs, ends, ratio, cpl_dst, cpl_src, cpl_ratio, lo, h
             goal[i] = min(max(goal[i], lo[i]), hi[i])
     return target, goal, 1.0 - clipped_sum / 900.0, True
 _DRIVEN_BY_FINGER = tuple(tuple(f"{finger}_fl{k}" for k in (1, 2, 3)) for finger in FINGER_ORDER)
+
+
+def check_values(values) -> np.ndarray:
+    """A glove frame's 16 values as a float array the kernels take (a Hand's float32
+    array as it is); GloveMappingError for a wrong shape or a non-finite value."""
+    if type(values) is np.ndarray and values.dtype.kind == "f" and values.shape == (16,):
+        if not math.isfinite(sum(values.tolist())):  # Python floats: no float32 overflow
+            raise GloveMappingError("glove frame has non-finite values")
+        return values
+    _check(values)  # the message for what is wrong; a valid sequence continues
+    return np.asarray(values, float)
 
 
 def _check(values) -> list[float]:

@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from server import fk_kernel, ik_kernel
+from server.glove_mapping import _glove_goal
 from server.hand_kernel import place_joint, place_sensor
 from server.primitive_kernel import _local
 
@@ -306,3 +307,35 @@ def live_step(
     for i in range(gaps.shape[0]):
         touching[i] = gaps[i] <= touch_distance
     return q2, ik, state, touching, 2, near
+
+
+@njit(cache=True)
+def glove_step(
+        # the glove frame and GloveMapping.kernel_tables (server/glove_mapping.py)
+        values, m_dofs, m_ends, m_ratio, m_cpl_dst, m_cpl_src, m_cpl_ratio, m_lo, m_hi, m_offset, m_identity,
+        # live_step's arguments, but the target and the goal posture, which come from the glove
+        c_dofs, c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper, c_natural,
+        ik_weight, ik_max_iterations, ik_null_gain, ik_damping, ik_max_step, ik_pos_tol, ik_ori_tol,
+        j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, base_R, base_p,
+        s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius, q, hc_joint,
+        fingers, h_wrist, h_parent, h_offsets, h_axes, h_dof, h_sensor_joint, h_sensor_offset, h_sensor_radius,
+        g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr, side_sensors, touch_sensors,
+        reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use, act_bounds, vol_use,
+        vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use, tol, fractions, touch_distance):
+    """One glove frame from its 16 values to the hand's new state in one compiled call:
+    the mapping (``glove_mapping._glove_goal``: body-frame target, finger goal,
+    couplings, limits) then :func:`live_step`. ``values`` must be finite (the caller
+    checks: GloveMapping.check_values). Returns (goal posture, openness, *live_step's
+    results)."""
+    target, goal, openness, _ = _glove_goal(values, q, m_dofs, m_ends, m_ratio, m_cpl_dst, m_cpl_src, m_cpl_ratio,
+                                            m_lo, m_hi, m_offset, m_identity, fingers)
+    q2, ik, state, touching, stage, near = live_step(
+        c_dofs, c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper, c_natural, target,
+        ik_weight, ik_max_iterations, ik_null_gain, ik_damping, ik_max_step, ik_pos_tol, ik_ori_tol,
+        j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, base_R, base_p,
+        s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius, q, hc_joint,
+        fingers, h_wrist, h_parent, h_offsets, h_axes, h_dof, h_sensor_joint, h_sensor_offset, h_sensor_radius,
+        g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr, goal, side_sensors, touch_sensors,
+        reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use, act_bounds, vol_use,
+        vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use, tol, fractions, touch_distance)
+    return goal, openness, q2, ik, state, touching, stage, near

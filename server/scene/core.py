@@ -13,6 +13,7 @@ import numpy as np
 import protocol
 from server import command_schema as cs
 from server.errors import ServerError
+from server.glove_mapping import check_values
 from server.grasp_decision import HandMeasures, decide
 from server.grasp_frame import GraspFrame, hand_shape
 from server.grasp_quality import grasp_quality
@@ -237,21 +238,22 @@ class Scene:
             q_goal = a.q.copy()
             q_goal[hand_dofs] = goal
             q_goal = a.model.clamp(a.model.apply_couplings(q_goal))
-        pe, oe = self._live_frame(a, side, hand, a.base_inverse @ target, q_goal)
+        pe, oe, _ = self._live_frame(a, side, hand, a.base_inverse @ target, q_goal)
         return {"phase": hand.phase, "ik_success": a.ik[side].reached(pe, oe), "position_error_m": float(pe),
                 "active": [a.model.sensor_names[i] for i in (hand.active if hand.active is not None else [])]}
 
     def drive_glove(self, actor: str, side: str, values: np.ndarray, mapping) -> float:
         """One glove frame: :meth:`drive_hand` toward what ``mapping``
-        (a server.glove_mapping.GloveMapping) makes of the glove's 16 ``values``,
-        the conversion compiled (GloveMapping.body_goal: the same posture as
+        (a server.glove_mapping.GloveMapping) makes of the glove's 16 ``values``, the
+        mapping compiled into the same call as the hand's frame
+        (``live_kernel.glove_step``: the same posture as
         ``drive_hand(actor, side, *mapping.drive(values, base)[:2])``, tested).
         Returns the glove's openness (0 fist … 1 flat) for the live hold/release.
         SceneError as drive_hand; GloveMappingError for bad values."""
         a, hand = self._live_hand(actor, side)
-        target_body, q_goal, openness = mapping.body_goal(values, a.model, side, a.q, hand.phase != "holding")
-        self._live_frame(a, side, hand, target_body, q_goal)
-        return openness
+        values = check_values(values)
+        glove = (values, mapping.kernel_tables(a.model, side), hand.phase != "holding")
+        return self._live_frame(a, side, hand, glove=glove)[2]
 
     def _live_hand(self, actor: str, side: str):
         a = self._actor(actor)
@@ -262,18 +264,24 @@ class Scene:
             raise SceneError("busy", f"{actor}'s {side} hand is {hand.phase}")
         return a, hand
 
-    def _live_frame(self, a: Actor, side: str, hand, target_body: np.ndarray, q_goal: np.ndarray | None
-                    ) -> tuple[float, float]:
+    def _live_frame(self, a: Actor, side: str, hand, target_body: np.ndarray | None = None,
+                    q_goal: np.ndarray | None = None, glove: tuple | None = None) -> tuple[float, float, float]:
         """The live hand's frame toward ``target_body`` (4, 4, body frame) and the
-        posture goal ``q_goal`` (None: a holding hand keeps its fingers); returns the
-        IK's position (m) and orientation (rad) errors."""
-        # One compiled call (server/live_kernel.py live_step): arm IK (ArmIK.track), the
-        # actor's state, what is near the hand, the finger search, touching.
+        posture goal ``q_goal`` (None: a holding hand keeps its fingers), or toward what
+        ``glove`` = (values, GloveMapping.kernel_tables, fingers) asks; returns the IK's
+        position (m) and orientation (rad) errors and the glove's openness (NaN without)."""
+        # One compiled call (server/live_kernel.py live_step, glove_step): arm IK
+        # (ArmIK.track), the actor's state, what is near the hand, the finger search, touching.
         self._pack.sync(self)
         masks = self._pack.use_masks(self, a, (side,), "")
         L = a.model.hand_length
-        (pe, oe, _, _), touching, fallback = live.live_step(
-            a, side, target_body, q_goal, self._pack, masks, REACH_PER_L * L, REACH_MARGIN_PER_L * L)
+        openness = math.nan
+        if glove is None:
+            (pe, oe, _, _), touching, fallback = live.live_step(
+                a, side, target_body, q_goal, self._pack, masks, REACH_PER_L * L, REACH_MARGIN_PER_L * L)
+        else:
+            (pe, oe, _, _), touching, fallback, q_goal, openness = live.glove_step(
+                a, side, *glove, self._pack, masks, REACH_PER_L * L, REACH_MARGIN_PER_L * L)
         if fallback is not None:  # a mesh or composite near the hand: the numpy finger search
             near = Near(self._pack, *fallback)
             obstacles = near.obstacles()[0]
@@ -284,7 +292,7 @@ class Scene:
             hand.phase = "contact" if touching.size else "approach"
         self._follow(a.name)
         self._changed = True
-        return pe, oe
+        return pe, oe, openness
 
     def live_hold(self, actor: str, side: str, release: bool = False) -> str | None:  # noqa: C901
         """A live (glove-driven) hand takes hold of what its sensors grasp, or lets go.

@@ -280,10 +280,14 @@ def test_live_use_masks_follow_the_scene_structure():
     assert a.q[a.model.dof("r_middle_fl1")] > -90.0
 
 
-def test_drive_glove_equals_drive_hand_of_the_mapped_frame():
-    """The service's glove path (Scene.drive_glove: the mapping compiled, the target
-    straight into the body frame) against drive_hand of GloveMapping.drive, for an
-    actor turned and moved off the origin, over a reach-grasp-release cycle."""
+@pytest.mark.parametrize("with_mesh", [False, True])
+def test_drive_glove_equals_drive_hand_of_the_mapped_frame(with_mesh, monkeypatch):
+    """The service's glove path (Scene.drive_glove: the mapping compiled into the same
+    call, the target straight into the body frame) against drive_hand of
+    GloveMapping.drive, for an actor turned and moved off the origin, over a
+    reach-grasp-release cycle (with a mesh near the ball: the numpy finger path)."""
+    import trimesh
+
     from glove_daemon.motion import OBJECT_POSITION, reach_grasp_release
     from server.glove_mapping import GloveMapping
 
@@ -293,9 +297,18 @@ def test_drive_glove_equals_drive_hand_of_the_mapped_frame():
         centre = (s.actors["alice"].base @ np.append(OBJECT_POSITION, 1.0))[:3]
         s.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.04},
                                              "position": centre.tolist()}))
+        if with_mesh:
+            ico = trimesh.creation.icosphere(subdivisions=1, radius=0.03)
+            s.apply(parse_command("add_object", {"name": "rock", "shape": "mesh",
+                                                 "params": {"vertices": ico.vertices.tolist(),
+                                                            "faces": ico.faces.tolist()},
+                                                 "position": (centre + [0.0, 0.0, 0.07]).tolist()}))
         return s
 
     glove, ref = scene(), scene()
+    numpy_path = []
+    monkeypatch.setattr(live, "blocked_fingers",
+                        lambda *a, _f=live.blocked_fingers: numpy_path.append(1) or _f(*a))
     mapping = GloveMapping(fl3_per_fl2=0.8)
     base = ref.actors["alice"].base
     phases = []
@@ -316,3 +329,4 @@ def test_drive_glove_equals_drive_hand_of_the_mapped_frame():
         assert ha.phase == hb.phase and ha.object == hb.object
         phases.append(ha.phase)
     assert {"approach", "contact", "holding"} <= set(phases)
+    assert bool(numpy_path) == with_mesh  # the mesh sends both paths' fingers to numpy
