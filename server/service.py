@@ -490,6 +490,7 @@ class MotionServer:
         if isinstance(c, cs.Describe):
             return {"actors": self.scene.actor_names(), "objects": self.scene.object_names(),
                     "gloves": {n: {"endpoint": self.glove_endpoints.get(n), "attached": g.attached,
+                                   "fl3_per_fl2": g.mapping.fl3_per_fl2 if g.attached else None,
                                    "session": g.session, "stale": g.stale} for n, g in self.gloves.items()},
                     "rate_hz": self.rate, "pub": self.pub_endpoint, "commands": cs.command_catalog()}
         if isinstance(c, cs.AttachGlove):
@@ -597,6 +598,8 @@ class MotionServer:
                         continue
                 if g.attached is not None and g.name in self.gloves:
                     self.gloves[g.name].attached = g.attached
+                    if g.fl3_per_fl2 is not None:
+                        self.gloves[g.name].mapping = GloveMapping(fl3_per_fl2=g.fl3_per_fl2)
             log.info("snapshot %s: restored %s", path, self.restored.summary())
             for a in list(self.scene.actors.values())[:1]:
                 # numba loads the IK kernel at its first call (~0.6 s here): now, not at the
@@ -611,7 +614,8 @@ class MotionServer:
             raise ServiceError(f"cannot write the snapshot {path} (see the log)")
 
     def _glove_records(self) -> list[sn.GloveRecord]:
-        return [sn.GloveRecord(n, self.glove_endpoints.get(n), g.attached) for n, g in self.gloves.items()]
+        return [sn.GloveRecord(n, self.glove_endpoints.get(n), g.attached, g.mapping.fl3_per_fl2)
+                for n, g in self.gloves.items()]
 
     def _keep_snapshot(self, force: bool = False) -> None:
         """Structure changes on disk now; postures at most every 0.2 s, by a thread."""

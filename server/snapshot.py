@@ -60,11 +60,13 @@ class SnapshotError(ServerError):
 @dataclass(frozen=True)
 class GloveRecord:
     """A glove the server subscribed to: ``endpoint`` its daemon's PUB, ``attached``
-    (actor, side) of the hand it drives, or None."""
+    (actor, side) of the hand it drives, or None, and its mapping's fl3/fl2 coupling
+    ratio (server/glove_mapping.py; None: the default)."""
 
     name: str
     endpoint: str | None
     attached: tuple[str, str] | None = None
+    fl3_per_fl2: float | None = None
 
 
 @dataclass
@@ -143,7 +145,8 @@ def scene_to_snapshot(scene, gloves: Mapping[str, GloveRecord] | list[GloveRecor
         "actors": actors, "objects": objects, "holds": holds,
         "gloves": [{"name": g.name, "endpoint": g.endpoint,
                     "actor": g.attached[0] if g.attached else None,
-                    "side": g.attached[1] if g.attached else None} for g in records],
+                    "side": g.attached[1] if g.attached else None,
+                    "fl3_per_fl2": g.fl3_per_fl2} for g in records],
     }
 
 
@@ -159,7 +162,7 @@ def structure_key(scene, gloves: Mapping[str, GloveRecord] | list[GloveRecord] =
         tuple((n, tuple(hs)) for n, hs in scene.held_by.items() if hs),
         tuple((n, s, h.phase == "holding", h.object if h.phase == "holding" else None, h.live)
               for n, a in scene.actors.items() for s, h in a.hands.items()),
-        tuple((g.name, g.endpoint, g.attached) for g in records),
+        tuple((g.name, g.endpoint, g.attached, g.fl3_per_fl2) for g in records),
     )
 
 
@@ -248,7 +251,12 @@ def restore(scene, snapshot: Mapping[str, Any]) -> Restored:
                 attached = (actor, side)
             else:
                 out.skipped.append(f"glove {name!r}: attached to {actor}/{side}, not restored")
-        out.gloves.append(GloveRecord(name, endpoint, attached))
+        ratio = rec.get("fl3_per_fl2")  # absent in snapshots written before it was kept
+        if ratio is not None and not (isinstance(ratio, int | float) and not isinstance(ratio, bool)
+                                      and 0.0 <= ratio <= 1.5):
+            out.skipped.append(f"glove {name!r}: fl3_per_fl2 {ratio!r} is not 0..1.5, the default is used")
+            ratio = None
+        out.gloves.append(GloveRecord(name, endpoint, attached, None if ratio is None else float(ratio)))
     return out
 
 

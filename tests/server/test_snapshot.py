@@ -354,7 +354,8 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
         _call(ctx, ep_cmd, "add_object", name="tetra", shape="mesh", params=TETRA, position=[-1, 0, 0.2])
         held = _call(ctx, ep_cmd, "grasp", actor="bob", object="ball", duration=0.6, wait=True)
         assert held["held"] is True
-        _call(ctx, ep_cmd, "attach_glove", actor="ann", side="right", glove="right", endpoint=ep_glove)
+        _call(ctx, ep_cmd, "attach_glove", actor="ann", side="right", glove="right", endpoint=ep_glove,
+              fl3_per_fl2=0.9)
         before = _collect(viewer, time.monotonic() + 10.0, lambda s: s["live"] is not None)
         assert before["live"] is not None, "no live posture before the kill"
         session = _call(ctx, ep_cmd, "describe")["gloves"]["right"]["session"]
@@ -368,7 +369,8 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
         server.proc.wait()
         on_disk = sn.read_snapshot(snap)
         assert [h["object"] for h in on_disk["holds"]] == ["ball"]
-        assert on_disk["gloves"] == [{"name": "right", "endpoint": ep_glove, "actor": "ann", "side": "right"}]
+        assert on_disk["gloves"] == [{"name": "right", "endpoint": ep_glove, "actor": "ann", "side": "right",
+                                      "fl3_per_fl2": 0.9}]
         _collect(viewer, time.monotonic() + 0.2, lambda s: False)  # drain what was queued before the kill
         while monitor.poll(0):
             recv_monitor_message(monitor)
@@ -401,6 +403,7 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
         assert after["live"][1]["seq"] > before["live"][1]["seq"]  # the same daemon session goes on
         described = _call(ctx, ep_cmd, "describe")["gloves"]["right"]
         assert list(described["attached"]) == ["ann", "right"] and described["endpoint"] == ep_glove
+        assert described["fl3_per_fl2"] == 0.9  # the glove's coupling came back with it
         assert described["session"] == session and described["stale"] is False
         stats = _call(ctx, ep_cmd, "stats")["snapshot"]
         assert stats["errors"] == 0 and stats["restored"].startswith("2 actors, 2 objects")
@@ -502,3 +505,16 @@ def test_a_snapshot_that_cannot_be_written_stops_the_server_with_a_clear_message
                      "--snapshot", tmp_path / "missing" / "scene.json", timeout=60)
     assert result.returncode == 2
     assert "cannot write the snapshot" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_glove_keeps_its_fl3_ratio_and_a_bad_one_is_skipped(held_scene):
+    records = [sn.GloveRecord("right", "tcp://127.0.0.1:1", ("bob", "right"), 0.4),
+               sn.GloveRecord("left", "tcp://127.0.0.1:2", ("alice", "left"))]
+    data = json.loads(sn.encode_snapshot(sn.scene_to_snapshot(held_scene, records)))
+    assert [g["fl3_per_fl2"] for g in data["gloves"]] == [0.4, None]
+    assert sn.restore(Scene(quality=False), data).gloves == records
+    data["gloves"][0]["fl3_per_fl2"] = 7.0
+    del data["gloves"][1]["fl3_per_fl2"]  # as written before the ratio was kept
+    restored = sn.restore(Scene(quality=False), data)
+    assert [g.fl3_per_fl2 for g in restored.gloves] == [None, None]
+    assert any("fl3_per_fl2 7.0" in line for line in restored.skipped)
