@@ -2,7 +2,7 @@
 
     python benchmarks/e2e.py [--seconds 6] [--warmup 2] [--json] [--quick]
                              [--max-actors 64] [--viewers 16] [--burst] [--ceiling]
-                             [--latency-ball] [--low-latency]
+                             [--latency-ball] [--low-latency] [--repeat K]
 
 1. Latency: a real glove daemon (``prehension glove --device sim:?rate=120``) drives one
    actor's right hand on a real ``prehension server`` (in free space; with
@@ -57,6 +57,7 @@ each glove frame into a pre-built posture with no motion work: the largest N it 
 is the harness's own ceiling on this box (generator + viewers + a trivial server).
 
 ``--low-latency``: parts 2 and 3 with ``prehension server --low-latency`` as well.
+``--repeat K``: K windows per N in parts 2 and 3, the median kept fraction decides.
 
 Every process is real and on 127.0.0.1; every loop is bounded in time.
 Exit status 0 whatever the figures (MISS is printed; benchmarks/README.md).
@@ -424,14 +425,22 @@ def scripted_capacity(ctx, n: int, seconds: float, warmup: float, n_viewers: int
             "events": viewers["events"], "postures_per_viewer_per_s": per_viewer, **w}
 
 
-def largest(test, candidates) -> tuple[int, list[dict], bool]:
-    """(largest passing N, every run's result, whether a run was invalid)."""
+def largest(test, candidates, repeat: int = 1) -> tuple[int, list[dict], bool]:
+    """(largest passing N, the result that decided each N, whether it was invalid).
+    Each N runs ``repeat`` windows; the one with the median kept fraction decides (its
+    result lists every window's in ``kept_runs``): on a noisy box one window can land
+    on either side of the bar."""
     best, trail = 0, []
     for n in candidates:
         log(f"  N = {n} ...")
-        r = test(n)
+        runs = []
+        for _ in range(repeat):
+            runs.append(test(n))
+            log("    " + summary_line(runs[-1]))
+        runs.sort(key=lambda x: x["kept"])
+        r = runs[len(runs) // 2]
+        r["kept_runs"] = [x["kept"] for x in runs]
         trail.append(r)
-        log("    " + summary_line(r))
         if r["verdict"] != "ok":
             return best, trail, r["verdict"] in ("invalid", "behind")
         best = n
@@ -440,7 +449,9 @@ def largest(test, candidates) -> tuple[int, list[dict], bool]:
 
 def summary_line(r: dict) -> str:
     s, cpu = r["server"], r["cpu_per_s"]
-    parts = [f"N={r['actors']:>2} {r['verdict']:<7} kept {r['kept']:.3f}"]
+    parts = [f"N={r['actors']:>2} {r['verdict']:<7} kept {r['kept']:.3f}"
+             + (f" (median of {', '.join(f'{k:.3f}' for k in r['kept_runs'])})" if len(r.get("kept_runs", ())) > 1
+                else "")]
     if "generator" in r:
         lag = r["generator"]["window"].get("lag_ms", {})
         parts.append(f"gen {r['generator']['sent_per_s']:.0f}/s lag p99 {lag.get('p99') or 0:.2f} ms")
@@ -477,9 +488,13 @@ def main() -> int:
                     help="part 1 with a ball where the hand grasps (contacts and a live hold, as in part 2)")
     ap.add_argument("--ceiling", action="store_true",
                     help="also run part 2 against _e2e_relay.py (no motion work): the harness's own ceiling")
+    ap.add_argument("--repeat", type=int, default=1, metavar="K",
+                    help="capacity windows per N; the median kept fraction decides (default 1)")
     ap.add_argument("--low-latency", action="store_true",
                     help="parts 2 and 3 with the servers' --low-latency too (part 1 runs both ways anyway)")
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error("--repeat must be >= 1")
     global LOW_LATENCY
     LOW_LATENCY = args.low_latency
     from prehension.cpu_latency import CpuLatencyError, CpuLatencyRequest
@@ -504,17 +519,17 @@ def main() -> int:
         log(f"glove-driven actors at {GLOVE_RATE:.0f} Hz, {args.viewers} viewers")
         g_best, g_trail, g_invalid = largest(
             lambda n: glove_capacity(ctx, n, args.seconds, args.warmup, args.viewers, args.burst),
-            [n for n in GLOVE_COUNTS if n <= args.max_actors])
+            [n for n in GLOVE_COUNTS if n <= args.max_actors], args.repeat)
         log(f"scripted actors at {TICK_RATE:.0f} Hz, {args.viewers} viewers")
         s_best, s_trail, _ = largest(lambda n: scripted_capacity(ctx, n, args.seconds, args.warmup, args.viewers),
-                                     [n for n in SCRIPTED_COUNTS if n <= args.max_actors])
+                                     [n for n in SCRIPTED_COUNTS if n <= args.max_actors], args.repeat)
         out.update({"glove_actors_120hz": g_best, "glove_run_invalid": g_invalid, "glove_trail": g_trail,
                     "scripted_actors_60hz": s_best, "scripted_trail": s_trail})
     if args.ceiling:
         log(f"harness ceiling: glove-driven part against the no-op relay, {args.viewers} viewers")
         c_best, c_trail, c_invalid = largest(
             lambda n: glove_capacity(ctx, n, args.seconds, args.warmup, args.viewers, args.burst, relay=True),
-            [n for n in GLOVE_COUNTS if n <= args.max_actors])
+            [n for n in GLOVE_COUNTS if n <= args.max_actors], args.repeat)
         out.update({"ceiling_glove_actors_120hz": c_best, "ceiling_run_invalid": c_invalid,
                     "ceiling_trail": c_trail})
     ctx.destroy(0)

@@ -142,3 +142,24 @@ def test_scripted_scenario_is_valid():
     assert times == sorted(times) and times[-1] > 7.0 - 3.0
     centre = np.array(e2e.ball_centre(1))
     assert centre[1] == pytest.approx(1.5 - 0.10)
+
+
+def test_capacity_search_decides_each_n_by_the_median_window(monkeypatch):
+    """``largest`` with ``repeat``: the window with the median kept fraction decides
+    each N; the search stops at the first N whose median window falls short."""
+    e2e = _load("e2e")
+    monkeypatch.setattr(e2e, "summary_line", lambda r: "")
+    monkeypatch.setattr(e2e, "log", lambda msg: None)
+    windows = {1: [0.99, 0.5, 0.98], 2: [0.95, 0.7, 0.91], 4: [0.95, 0.8, 0.85], 8: [1.0, 1.0, 1.0]}
+    seen = []
+
+    def test(n):
+        kept = windows[n][sum(1 for m in seen if m == n)]
+        seen.append(n)
+        return {"actors": n, "kept": kept, "verdict": "ok" if kept >= e2e.KEEP else "short"}
+
+    best, trail, invalid = e2e.largest(test, [1, 2, 4, 8], repeat=3)
+    assert (best, invalid) == (2, False)  # N = 4's median window keeps 0.85 < 0.9
+    assert [r["kept"] for r in trail] == [0.98, 0.91, 0.85]
+    assert trail[0]["kept_runs"] == [0.5, 0.98, 0.99]
+    assert 8 not in seen
