@@ -16,6 +16,7 @@ socket drops for it past its high-water mark.
 from __future__ import annotations
 
 import collections
+import contextlib
 import gc
 import logging
 import time
@@ -167,6 +168,7 @@ class MotionServer:
         self._last_scene = -1e9
         self._last_posture: dict[str, tuple[tuple, float]] = {}  # actor -> (posture key, monotonic time sent)
         self._events: list[protocol.Event] = []
+        self._outbox: list[tuple[bytes, bytes]] | None = None  # while a batch of glove frames is handled
         self._stopping = False
         self.started = time.monotonic()
         self.snapshots: sn.SnapshotKeeper | None = None
@@ -261,7 +263,8 @@ class MotionServer:
         self._keep_snapshot()  # before the waits' replies and the events: a hold is on disk first
         self._check_gloves(now)
         self._check_waits(now)
-        self._publish_all(now)
+        with self._batch():
+            self._publish_all(now)
         self.tick_times.append(now)
         self.counts["ticks"] += 1
         self.counts["tick_us_total"] += int((time.perf_counter() - t0) * 1e6)
@@ -306,6 +309,26 @@ class MotionServer:
     def _send(self, message) -> None:
         self._publish(lambda: protocol.encode(message), type(message).__name__)
 
+    @contextlib.contextmanager
+    def _batch(self):
+        """Messages published inside go out together at the end, in order. Sent one by
+        one, each posture wakes the PUB's I/O thread for its 16 subscriber pipes
+        (py-spy: a tenth of a busy loop in the send, more in the I/O thread); together,
+        the I/O thread finds them queued. For a tick's messages and for the frames of
+        several gloves handled at once (their first posture waits for the others' work:
+        only when the loop is behind anyway)."""
+        if self._outbox is not None:  # already inside a batch
+            yield
+            return
+        self._outbox = []
+        try:
+            yield
+        finally:
+            outbox, self._outbox = self._outbox, None
+            for topic, payload in outbox:
+                self.pub.send(topic, _NOBLOCK_MORE)
+                self.pub.send(payload, _NOBLOCK)
+
     def _publish(self, encode, what: str) -> bool:
         """Encode and send one message on the PUB socket (True when sent); an encoding
         error or a full socket is a counted, logged drop, never an exception."""
@@ -316,8 +339,11 @@ class MotionServer:
             # Two sends with int flags rather than send_multipart: its Flag-enum arithmetic
             # per part cost more than the sends (1.7 vs 3.2 µs). A PUB never refuses a part
             # (at its high-water mark it drops whole messages), so the pair stays whole.
-            self.pub.send(topic, _NOBLOCK_MORE)
-            self.pub.send(payload, _NOBLOCK)
+            if self._outbox is not None:
+                self._outbox.append((topic, payload))
+            else:
+                self.pub.send(topic, _NOBLOCK_MORE)
+                self.pub.send(payload, _NOBLOCK)
             self.counts["messages_out"] += 1
             return True
         except zmq.Again:
@@ -369,8 +395,13 @@ class MotionServer:
                 self.counts["glove_frames_superseded"] += 1
             newest[msg.glove] = msg
         now = time.monotonic()
-        for msg in newest.values():
-            self._glove_frame(msg, now)
+        if len(newest) == 1:  # the usual case: the posture goes out as soon as it is made
+            for msg in newest.values():
+                self._glove_frame(msg, now)
+            return
+        with self._batch():  # frames of several gloves at once: a busy loop
+            for msg in newest.values():
+                self._glove_frame(msg, now)
 
     def _glove_frame(self, msg: protocol.Hand, now: float) -> None:
         g = self.gloves.setdefault(msg.glove, _Glove(msg.glove))
