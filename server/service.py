@@ -404,7 +404,9 @@ class MotionServer:
                 self._glove_frame(msg, now)
 
     def _glove_frame(self, msg: protocol.Hand, now: float) -> None:
-        g = self.gloves.setdefault(msg.glove, _Glove(msg.glove))
+        g = self.gloves.get(msg.glove)
+        if g is None:  # not setdefault: a _Glove (and its mapping) built per frame for nothing
+            g = self.gloves[msg.glove] = _Glove(msg.glove)
         if g.session != msg.session:
             g.session, g.last_seq = msg.session, -1
             self._event(protocol.Event("glove_connected", time.time_ns(),
@@ -438,9 +440,7 @@ class MotionServer:
 
     def _live_hold(self, actor: str, side: str, openness: float) -> None:
         """A live hand whose contacts hold an object grasps it; opening releases it."""
-        hold = getattr(self.scene, "live_hold", None)
-        if hold is not None:
-            hold(actor, side, release=openness >= RELEASE_OPENNESS)
+        self.scene.live_hold(actor, side, release=openness >= RELEASE_OPENNESS)
 
     def _check_gloves(self, now: float) -> None:
         for g in self.gloves.values():

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from dataclasses import dataclass, field, replace
@@ -119,6 +120,12 @@ LIVE_TOUCH = 1e-3
 #: Contacts a live hand needs on one object to hold it (thumb or palm against a finger).
 LIVE_MIN_CONTACTS = 2
 _HAND_DOF_INDEX = {name: i for i, name in enumerate(HAND_DOFS)}
+
+
+@functools.lru_cache(maxsize=64)
+def _sensor_fingers(model: ActorModel) -> np.ndarray:
+    """(m,) str: the finger (or ``palm``) of each of ``model``'s sensors, side prefix off."""
+    return np.array([n[2:].split("_", 1)[0] for n in model.sensor_names])
 
 class Scene:
     """Actors, objects and hands, advanced by :meth:`step`.
@@ -320,22 +327,21 @@ class Scene:
             return None
         idx = np.asarray(hand.active, int)
         centres, radii = a.spheres[idx, :3], a.spheres[idx, 3]
-        names = [a.model.sensor_names[i][2:] for i in idx]
-        fingers = np.array([n.split("_", 1)[0] for n in names])
-        # only objects whose bounding sphere reaches one of the active sensors
+        # only objects whose bounding sphere reaches one of the active sensors (every frame
+        # of a hand in contact asks: no Python loop over the scene's objects)
         self._pack.sync(self)
         pack = self._pack
         d = np.linalg.norm(pack.obj_bounds[:, None, :3] - centres[None], axis=-1) - radii[None]
-        reached = set(np.flatnonzero((d <= pack.obj_bounds[:, 3:4] + LIVE_TOUCH).any(axis=1)).tolist())
-        for row, (name, obj) in enumerate(zip(pack.object_names, pack.objects)):
-            if row not in reached or name not in self.objects:
+        for row in np.flatnonzero((d <= pack.obj_bounds[:, 3:4] + LIVE_TOUCH).any(axis=1)).tolist():
+            name, obj = pack.object_names[row], pack.objects[row]
+            if name not in self.objects:
                 continue
             if any(h[0] == a.name and h[1] == side for h in self.held_by.get(name, [])):
                 continue
             near = sphere_query(obj, centres, radii, LIVE_TOUCH)[0] - radii <= LIVE_TOUCH
             if near.sum() < LIVE_MIN_CONTACTS:
                 continue
-            touched = set(fingers[near])
+            touched = set(_sensor_fingers(a.model)[idx[near]].tolist())
             if not (touched & {"thumb", "palm"}) or not (touched - {"thumb", "palm"}):
                 continue
             hand.phase, hand.object = "holding", name

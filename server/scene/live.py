@@ -12,7 +12,7 @@ obstacle, and the blocked fingers' refinements through a second one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -211,6 +211,8 @@ class LiveTables:
     side_sensors: np.ndarray  # the side's sensors (the hand's own extent)
     touch_sensors: np.ndarray  # the side's contact sensors (touching)
     base: tuple  # the actor's base rotation (3, 3) and position (3,), contiguous (a base never changes)
+    glove_head: tuple = ()  # glove_step's arguments from arm to sensors, flattened once
+    tail: tuple = ()  # ... and from hand to touch_sensors
 
 
 def live_tables(a: Actor, side: str) -> LiveTables:
@@ -230,6 +232,8 @@ def live_tables(a: Actor, side: str) -> LiveTables:
                             idx, np.ascontiguousarray(idx[a.contact_mask[idx]]),
                             (np.ascontiguousarray(a.base[:3, :3], dtype=float),
                              np.ascontiguousarray(a.base[:3, 3], dtype=float)))
+        cached = replace(cached, glove_head=(*cached.arm, *cached.ik, *cached.joints, *cached.base, *cached.sensors),
+                         tail=(*cached.hand, *cached.groups, cached.side_sensors, cached.touch_sensors))
         a._live_tables[side] = cached
     return cached
 
@@ -265,8 +269,7 @@ def glove_step(a: Actor, side: str, values: np.ndarray, glove_tables: tuple, fin
     openness."""
     t = live_tables(a, side)
     goal, openness, q, ik, state, touching, stage, near = live_kernel.glove_step(
-        values, *glove_tables, *t.arm, *t.ik, *t.joints, *t.base, *t.sensors, a.q, t.hand_center,
-        fingers, *t.hand, *t.groups, t.side_sensors, t.touch_sensors,
+        values, *glove_tables, *t.glove_head, a.q, t.hand_center, fingers, *t.tail,
         reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
     a.set_state(q, state)
     goal = goal if fingers else None
