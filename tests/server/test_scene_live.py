@@ -209,29 +209,36 @@ def _reference_drive(s, name, side, target_world, flexion):
     s._follow(a.name)
 
 
+def _ball_scene(actor: dict, rock_offset=None) -> Scene:
+    """An actor and a ball (r 4 cm) where the sim glove's hand closes; with
+    ``rock_offset`` (m, from the ball's centre) also a mesh there (the numpy finger path)."""
+    import trimesh
+
+    from glove_daemon.motion import OBJECT_POSITION
+
+    s = Scene(quality=False)
+    s.apply(parse_command("add_actor", actor))
+    centre = (s.actors[actor["name"]].base @ np.append(OBJECT_POSITION, 1.0))[:3]
+    s.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.04},
+                                         "position": centre.tolist()}))
+    if rock_offset is not None:
+        ico = trimesh.creation.icosphere(subdivisions=1, radius=0.03)
+        s.apply(parse_command("add_object", {"name": "rock", "shape": "mesh",
+                                             "params": {"vertices": ico.vertices.tolist(), "faces": ico.faces.tolist()},
+                                             "position": (centre + rock_offset).tolist()}))
+    return s
+
+
 @pytest.mark.parametrize("with_mesh", [False, True])
 def test_the_compiled_glove_frame_equals_the_step_by_step_path(with_mesh):
     """A whole sim glove cycle against a ball, next to a second actor (and a mesh, which
     sends the fingers down the numpy path): the same postures and contacts each frame."""
-    import trimesh
-
-    from glove_daemon.motion import OBJECT_POSITION, reach_grasp_release
+    from glove_daemon.motion import reach_grasp_release
     from server.glove_mapping import GloveMapping
 
     def scene():
-        s = Scene(quality=False)
-        s.apply(parse_command("add_actor", {"name": "alice"}))
+        s = _ball_scene({"name": "alice"}, rock_offset=[0.0, 0.07, 0.0] if with_mesh else None)
         s.apply(parse_command("add_actor", {"name": "bob", "position": [0.9, 0.0, 0.0], "yaw": 180}))
-        base = s.actors["alice"].base
-        centre = (base @ np.append(OBJECT_POSITION, 1.0))[:3]
-        s.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.04},
-                                             "position": centre.tolist()}))
-        if with_mesh:
-            ico = trimesh.creation.icosphere(subdivisions=1, radius=0.03)
-            s.apply(parse_command("add_object", {"name": "rock", "shape": "mesh",
-                                                 "params": {"vertices": ico.vertices.tolist(),
-                                                            "faces": ico.faces.tolist()},
-                                                 "position": (centre + [0.0, 0.07, 0.0]).tolist()}))
         return s
 
     fused, ref = scene(), scene()
@@ -286,24 +293,12 @@ def test_drive_glove_equals_drive_hand_of_the_mapped_frame(with_mesh, monkeypatc
     call, the target straight into the body frame) against drive_hand of
     GloveMapping.drive, for an actor turned and moved off the origin, over a
     reach-grasp-release cycle (with a mesh near the ball: the numpy finger path)."""
-    import trimesh
-
-    from glove_daemon.motion import OBJECT_POSITION, reach_grasp_release
+    from glove_daemon.motion import reach_grasp_release
     from server.glove_mapping import GloveMapping
 
     def scene():
-        s = Scene(quality=False)
-        s.apply(parse_command("add_actor", {"name": "alice", "position": [0.4, -1.0, 0.0], "yaw": 40}))
-        centre = (s.actors["alice"].base @ np.append(OBJECT_POSITION, 1.0))[:3]
-        s.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.04},
-                                             "position": centre.tolist()}))
-        if with_mesh:
-            ico = trimesh.creation.icosphere(subdivisions=1, radius=0.03)
-            s.apply(parse_command("add_object", {"name": "rock", "shape": "mesh",
-                                                 "params": {"vertices": ico.vertices.tolist(),
-                                                            "faces": ico.faces.tolist()},
-                                                 "position": (centre + [0.0, 0.0, 0.07]).tolist()}))
-        return s
+        return _ball_scene({"name": "alice", "position": [0.4, -1.0, 0.0], "yaw": 40},
+                           rock_offset=[0.0, 0.0, 0.07] if with_mesh else None)
 
     glove, ref = scene(), scene()
     numpy_path = []
