@@ -168,7 +168,8 @@ class MotionServer:
         self._last_scene = -1e9
         self._last_posture: dict[str, tuple[tuple, float]] = {}  # actor -> (posture key, monotonic time sent)
         self._events: list[protocol.Event] = []
-        self._outbox: list[tuple[bytes, bytes]] | None = None  # while a batch of glove frames is handled
+        self._outbox: list[tuple[bytes, bytes]] | None = None  # inside _batch: messages to send at its end
+        self._outbox_captures: list[int] = []  # ... and the t_capture_ns of the glove frames among them
         self._stopping = False
         self.started = time.monotonic()
         self.snapshots: sn.SnapshotKeeper | None = None
@@ -312,11 +313,12 @@ class MotionServer:
     @contextlib.contextmanager
     def _batch(self):
         """Messages published inside go out together at the end, in order. Sent one by
-        one, each posture wakes the PUB's I/O thread for its 16 subscriber pipes
-        (py-spy: a tenth of a busy loop in the send, more in the I/O thread); together,
-        the I/O thread finds them queued. For a tick's messages and for the frames of
-        several gloves handled at once (their first posture waits for the others' work:
-        only when the loop is behind anyway)."""
+        one, each posture wakes the PUB's I/O thread for every subscriber pipe (at 32
+        glove actors and 16 viewers: a tenth of the loop in the send, more in the I/O
+        thread); together, the I/O thread finds them queued. For a tick's messages and
+        for the frames of several gloves handled at once (their first posture waits for
+        the others' work: only when the loop is behind anyway). The glove frames'
+        capture-to-publish latency is taken when they really go out."""
         if self._outbox is not None:  # already inside a batch
             yield
             return
@@ -326,24 +328,29 @@ class MotionServer:
         finally:
             outbox, self._outbox = self._outbox, None
             for topic, payload in outbox:
-                self.pub.send(topic, _NOBLOCK_MORE)
-                self.pub.send(payload, _NOBLOCK)
+                self._send_frames(topic, payload)
+            now_ns = time.time_ns()
+            self.latency_ns.extend(now_ns - t for t in self._outbox_captures)
+            self._outbox_captures = []
+
+    def _send_frames(self, topic: bytes, payload: bytes) -> None:
+        # copy=True: for messages of a few kB pyzmq's zero-copy send (a Frame object and
+        # its release callback per part) costs more than the copy (py-spy: 11 % of the loop).
+        # Two sends with int flags rather than send_multipart: its Flag-enum arithmetic
+        # per part cost more than the sends (1.7 vs 3.2 µs). A PUB never refuses a part
+        # (at its high-water mark it drops whole messages), so the pair stays whole.
+        self.pub.send(topic, _NOBLOCK_MORE)
+        self.pub.send(payload, _NOBLOCK)
 
     def _publish(self, encode, what: str) -> bool:
         """Encode and send one message on the PUB socket (True when sent); an encoding
         error or a full socket is a counted, logged drop, never an exception."""
         try:
             topic, payload = encode()
-            # copy=True: for messages of a few kB pyzmq's zero-copy send (a Frame object and
-            # its release callback per part) costs more than the copy (py-spy: 11 % of the loop).
-            # Two sends with int flags rather than send_multipart: its Flag-enum arithmetic
-            # per part cost more than the sends (1.7 vs 3.2 µs). A PUB never refuses a part
-            # (at its high-water mark it drops whole messages), so the pair stays whole.
             if self._outbox is not None:
                 self._outbox.append((topic, payload))
             else:
-                self.pub.send(topic, _NOBLOCK_MORE)
-                self.pub.send(payload, _NOBLOCK)
+                self._send_frames(topic, payload)
             self.counts["messages_out"] += 1
             return True
         except zmq.Again:
@@ -428,7 +435,10 @@ class MotionServer:
             return
         self._send_posture(actor, time.time_ns(), protocol.SourceFrame(msg.glove, msg.seq, msg.t_capture_ns))
         self._last_posture[actor] = (self.scene.posture_key(actor), now)
-        self.latency_ns.append(time.time_ns() - msg.t_capture_ns)
+        if self._outbox is None:
+            self.latency_ns.append(time.time_ns() - msg.t_capture_ns)
+        else:  # it goes out at the end of the batch
+            self._outbox_captures.append(msg.t_capture_ns)
         events = self.scene.drain_events()
         if events:  # a live hold taken or let go: on disk before its event goes out
             self._keep_snapshot()

@@ -62,8 +62,15 @@ def _settings(args: argparse.Namespace) -> dict:
         "scenario": args.scenario or cfg.get("scenario"),
         "keys": args.keys or cfg.get("keys"),
         "snapshot": args.snapshot or cfg.get("snapshot"),
-        "low_latency": bool(args.low_latency or cfg.get("low_latency", False)),
+        "low_latency": args.low_latency or _config_bool(cfg, "low_latency", args.config),
     }
+
+
+def _config_bool(cfg: dict, key: str, path: str | None) -> bool:
+    value = cfg.get(key, False)
+    if not isinstance(value, bool):
+        raise CliError(f"{path}: {key} must be true or false, got {value!r}")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:

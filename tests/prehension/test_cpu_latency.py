@@ -8,6 +8,7 @@ import os
 import struct
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -63,11 +64,18 @@ def test_server_holds_the_request_while_it_runs(free_tcp_port):
     proc = subprocess.Popen([sys.executable, "-m", "prehension", "server", "--low-latency",
                              "--bind-pub", f"tcp://127.0.0.1:{pub}", "--bind-cmd", f"tcp://127.0.0.1:{cmd}"],
                             env=cli_env(), cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    watchdog = threading.Timer(60.0, proc.kill)  # a server that never starts ends the wait below
+    watchdog.start()
     try:
-        line = proc.stderr.readline()  # the start line, printed once the request is held
-        assert "low latency" in line, line
+        lines = []
+        while not any("motion server:" in x for x in lines) and len(lines) < 50:
+            lines.append(proc.stderr.readline())  # the start line comes once the request is held
+            if not lines[-1]:
+                break
+        assert any("motion server:" in x and "low latency" in x for x in lines), lines
         assert _current_bound() == 0
     finally:
+        watchdog.cancel()
         proc.terminate()
         proc.wait(timeout=30)
     assert proc.returncode == 0
@@ -76,3 +84,10 @@ def test_server_holds_the_request_while_it_runs(free_tcp_port):
         time.sleep(0.05)  # another holder (a parallel test) may still keep it at 0
     if before != 0:
         assert _current_bound() == before
+
+
+def test_server_config_low_latency_must_be_a_bool(tmp_path, run_cli):
+    cfg = tmp_path / "server.toml"
+    cfg.write_text('low_latency = "yes"\n')
+    r = run_cli("server", "--config", cfg, "--bind-pub", "tcp://127.0.0.1:1", "--bind-cmd", "tcp://127.0.0.1:2")
+    assert r.returncode == 2 and "low_latency must be true or false" in r.stderr, r.stderr

@@ -108,3 +108,52 @@ def test_attach_glove_sets_the_fl3_coupling(rig):
         r = srv.handle(protocol.Request(4, "attach_glove", {"actor": "ann", "side": "right", "glove": "g0",
                                                             "fl3_per_fl2": bad}))
         assert not r.ok and r.error.code == "bad_request", bad
+
+
+def test_frames_of_several_gloves_read_at_once_go_out_together_in_order():
+    """A drain that finds frames of two gloves (a busy loop) sends both postures at its
+    end, in the order it handled the frames, and counts their latency to that moment."""
+    ctx = zmq.Context()
+    gloves = [ctx.socket(zmq.PUB) for _ in range(2)]
+    ports = []
+    for g in gloves:
+        g.setsockopt(zmq.LINGER, 0)
+        ports.append(g.bind_to_random_port("tcp://127.0.0.1"))
+    srv = MotionServer(bind_pub="tcp://127.0.0.1:0", bind_cmd="tcp://127.0.0.1:0", context=ctx,
+                       gloves={f"g{i}": f"tcp://127.0.0.1:{p}" for i, p in enumerate(ports)})
+    sub = ctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.SUBSCRIBE, b"posture/")
+    sub.setsockopt(zmq.LINGER, 0)
+    sub.connect(srv.pub_endpoint)
+    try:
+        for i, name in enumerate(("ann", "bob")):
+            assert srv.handle(protocol.Request(1, "add_actor", {"name": name, "position": [0.0, 1.5 * i, 0.0]})).ok
+            assert srv.handle(protocol.Request(2, "attach_glove", {"actor": name, "side": "right",
+                                                                    "glove": f"g{i}"})).ok
+        time.sleep(0.3)  # subscriptions reach their publishers
+        values = np.zeros(16, np.float32)
+        values[10:13] = (0.35, -0.2, 1.0)
+        for i, g in enumerate(gloves):
+            g.send_multipart(protocol.encode(protocol.Hand(f"g{i}", "s1", 0, time.time_ns(), time.time_ns(),
+                                                           True, values)))
+        deadline = time.monotonic() + 5
+        while not srv.sub.poll(10) and time.monotonic() < deadline:
+            pass
+        time.sleep(0.2)  # both frames queued at the server
+        before_lat, before_out = len(srv.latency_ns), srv.counts["postures_out"]
+        order = []
+        handle, send = srv._glove_frame, srv._send_frames
+        srv._glove_frame = lambda msg, now: (order.append("frame"), handle(msg, now))
+        srv._send_frames = lambda topic, payload: (order.append("send"), send(topic, payload))
+        srv._drain_gloves()
+        assert order == ["frame", "frame", "send", "send"]  # both handled, then both sent
+        assert srv._outbox is None and srv._outbox_captures == []
+        assert srv.counts["postures_out"] - before_out == 2
+        assert len(srv.latency_ns) - before_lat == 2
+        got = [m for m in _recv_all(sub) if m.source is not None]
+        assert [(m.actor, m.source.glove) for m in got] == [("ann", "g0"), ("bob", "g1")]
+    finally:
+        srv.close()
+        for s in (*gloves, sub):
+            s.close(0)
+        ctx.term()
