@@ -214,6 +214,16 @@ class MotionServer:
         glove = np.zeros(16, np.float32)  # a glove frame as a Hand holds it (float32)
         glove[10:13] = scene.actors["warm"].base_inverse[:3] @ np.append(hc[:3, 3], 1.0)
         scene.drive_glove("warm", "right", glove, GloveMapping())
+        # a scripted grasp, planned, reached and closed: the planner's and the closing's
+        # kernels, which numba would otherwise load inside the first grasp's tick (~60 ms
+        # frozen loop, glove frames waiting)
+        scene = Scene(quality=False)
+        scene.apply(parse_command("add_actor", {"name": "warm"}))
+        scene.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.04},
+                                                 "position": [0.45, -0.25, 1.0]}))
+        scene.apply(parse_command("grasp", {"actor": "warm", "object": "ball", "duration": 0.1}))
+        for _ in range(20):
+            scene.step(0.05)
 
     def run(self, duration: float | None = None) -> None:
         # Everything alive now (modules, compiled kernels, the restored scene) stays:
