@@ -137,6 +137,7 @@ class GloveMapping:
 
 _IDENTITY = np.eye(4)
 _IDENTITY.flags.writeable = False
+_DRIVEN_BY_FINGER = tuple(tuple(f"{finger}_fl{k}" for k in (1, 2, 3)) for finger in FINGER_ORDER)
 
 
 def _goal_tables(model, side: str, ratio: float) -> tuple:
@@ -190,7 +191,6 @@ def _glove_goal(values, q, dofs, ends, ratio, cpl_dst, cpl_src, cpl_ratio, lo, h
         for i in range(goal.shape[0]):
             goal[i] = min(max(goal[i], lo[i]), hi[i])
     return target, goal, 1.0 - clipped_sum / 900.0, True
-_DRIVEN_BY_FINGER = tuple(tuple(f"{finger}_fl{k}" for k in (1, 2, 3)) for finger in FINGER_ORDER)
 
 
 def check_values(values) -> np.ndarray:

@@ -127,6 +127,7 @@ def _sensor_fingers(model: ActorModel) -> np.ndarray:
     """(m,) str: the finger (or ``palm``) of each of ``model``'s sensors, side prefix off."""
     return np.array([n[2:].split("_", 1)[0] for n in model.sensor_names])
 
+
 class Scene:
     """Actors, objects and hands, advanced by :meth:`step`.
 
