@@ -59,6 +59,9 @@ class Timeline:
     events: list[protocol.Event] = field(default_factory=list)
     dropped_bytes: int = 0
     invalid: int = 0
+    #: postures of an actor whose model has not been fed yet (a recorder that joined
+    #: between the server's once-a-second models): kept when the model comes, if they fit
+    _waiting: dict[str, list[protocol.Posture]] = field(default_factory=dict, repr=False)
 
     @property
     def actors(self) -> list[str]:
@@ -112,19 +115,30 @@ class Timeline:
         """Add one message received at ``t_recv_ns``; call :meth:`finish` after the last."""
         if isinstance(msg, protocol.Model):
             self.models.setdefault(msg.actor, []).append((t_recv_ns, msg))
+            for posture in self._waiting.pop(msg.actor, ()):
+                self._add_posture(msg, posture)
         elif isinstance(msg, protocol.Posture):
             entries = self.models.get(msg.actor)
-            if not entries or not _fits(entries[-1][1], msg):
-                self.invalid += 1
+            if not entries:
+                self._waiting.setdefault(msg.actor, []).append(msg)
                 return
-            self.postures.setdefault(msg.actor, []).append(msg)
+            self._add_posture(entries[-1][1], msg)
         elif isinstance(msg, protocol.Scene):
             self.scenes.append(msg)
         elif isinstance(msg, protocol.Event):
             self.events.append(msg)
 
+    def _add_posture(self, model: protocol.Model, posture: protocol.Posture) -> None:
+        if _fits(model, posture):
+            self.postures.setdefault(posture.actor, []).append(posture)
+        else:
+            self.invalid += 1
+
     def finish(self) -> None:
-        """Sort everything by time (postures by ``t_ns`` then ``seq``)."""
+        """Sort everything by time (postures by ``t_ns`` then ``seq``). Postures of an
+        actor that never got a model count as ``invalid``."""
+        self.invalid += sum(len(w) for w in self._waiting.values())
+        self._waiting.clear()
         for ps in self.postures.values():
             ps.sort(key=lambda p: (p.t_ns, p.seq))
         self.scenes.sort(key=lambda s: s.t_ns)
@@ -143,8 +157,9 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     """Read a recording into a :class:`Timeline`. Raises RecordingError for a file that
     is not a recording; a torn tail is logged and reported in ``dropped_bytes``.
 
-    A posture whose array sizes do not match its actor's model (or that arrives before
-    any model of its actor) is skipped and counted in ``invalid``.
+    A posture whose array sizes do not match its actor's model (the latest one fed, or
+    for postures recorded before any model of their actor, the first one) is skipped and
+    counted in ``invalid``, and so is a posture of an actor that has no model at all.
     """
     reader = read_recording(path)
     tl = Timeline()
