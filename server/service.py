@@ -211,9 +211,13 @@ class MotionServer:
         scene.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.03},
                                                  "position": (hc[:3, 3] + 0.04 * hc[:3, 2]).tolist()}))
         scene.drive_hand("warm", "right", hc, {"index_fl1": -60.0, "thumb_fl1": -30.0})
-        glove = np.zeros(16, np.float32)  # a glove frame as a Hand holds it (float32)
-        glove[10:13] = scene.actors["warm"].base_inverse[:3] @ np.append(hc[:3, 3], 1.0)
-        scene.drive_glove("warm", "right", glove, GloveMapping())
+        values = np.zeros(16, np.float32)
+        values[10:13] = scene.actors["warm"].base_inverse[:3] @ np.append(hc[:3, 3], 1.0)
+        # through the wire and back: a decoded Hand's values are a read-only float32 array,
+        # a type of its own to numba (a writeable one here would leave the service's
+        # specialization of the kernel to compile at the first real glove frame)
+        hand = protocol.decode(protocol.encode(protocol.Hand("warm", "warm", 0, 0, 0, True, values)))
+        scene.drive_glove("warm", "right", hand.values, GloveMapping())
         # a scripted grasp, planned, reached and closed: the planner's and the closing's
         # kernels, which numba would otherwise load inside the first grasp's tick (~60 ms
         # frozen loop, glove frames waiting)

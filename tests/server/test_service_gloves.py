@@ -157,3 +157,36 @@ def test_frames_of_several_gloves_read_at_once_go_out_together_in_order():
         for s in (*gloves, sub):
             s.close(0)
         ctx.term()
+
+
+def test_warm_up_compiles_every_kernel_a_real_glove_frame_runs():
+    """After ``warm_up`` a glove frame as the service gets it (a decoded Hand: read-only
+    float32 values) and a scripted grasp add no compiled specialization to any kernel:
+    on a machine with no numba cache yet, one left out compiles inside the running loop
+    (seconds, glove frames waiting)."""
+    from numba.core.registry import CPUDispatcher
+
+    from server import fk_kernel, hand_kernel, ik_kernel, live_kernel, primitive_kernel
+    from server.command_schema import parse_command
+    from server.glove_mapping import GloveMapping
+    from server.scene import Scene
+
+    MotionServer.warm_up()
+    kernels = [k for m in (fk_kernel, hand_kernel, ik_kernel, live_kernel, primitive_kernel)
+               for k in vars(m).values() if isinstance(k, CPUDispatcher)]
+    before = {k.__name__: len(k.signatures) for k in kernels}
+    glove = Scene()
+    glove.apply(parse_command("add_actor", {"name": "ann"}))
+    values = np.zeros(16, np.float32)
+    values[10:13] = (0.35, -0.2, 1.0)
+    hand = protocol.decode(protocol.encode(protocol.Hand("g0", "s1", 0, time.time_ns(), time.time_ns(), True, values)))
+    glove.drive_glove("ann", "right", hand.values, GloveMapping())
+    scripted = Scene()
+    scripted.apply(parse_command("add_actor", {"name": "bob"}))
+    scripted.apply(parse_command("add_object", {"name": "ball", "shape": "sphere", "params": {"radius": 0.04},
+                                                "position": [0.45, -0.25, 1.0]}))
+    scripted.apply(parse_command("grasp", {"actor": "bob", "object": "ball", "duration": 0.1}))
+    for _ in range(20):
+        scripted.step(0.05)
+    assert scripted.holders("ball") == [("bob", "right")]
+    assert {k.__name__: len(k.signatures) for k in kernels} == before
