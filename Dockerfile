@@ -31,12 +31,14 @@ COPY examples ./examples
 RUN useradd --create-home --uid 10001 --gid users --groups dialout prehension
 USER prehension
 
-# The IK and hand kernels are numba functions cached on disk (server/ik_kernel.py);
-# site-packages is not writable by this user, so the cache lives in its home. Compiling
-# them takes ~35 s on a 2-core machine: do it once here, not at every container start
-# (numba recompiles by itself if the image runs on a CPU of another kind).
+# The IK, hand and live-glove kernels are numba functions cached on disk
+# (server/ik_kernel.py, live_kernel.py); site-packages is not writable by this user, so
+# the cache lives in its home. Compiling them takes ~30 s on a 2-core machine: do it
+# once here, not at every container start (numba recompiles by itself if the image runs
+# on a CPU of another kind). The scenario run adds the kernels scenarios use.
 ENV NUMBA_CACHE_DIR=/home/prehension/.cache/numba
-RUN prehension scenario run examples/handshake.toml --out /tmp/warm-up --rate 30 --quiet --no-check \
+RUN prehension server --compile-only \
+    && prehension scenario run examples/handshake.toml --out /tmp/warm-up --rate 30 --quiet --no-check \
     && rm -rf /tmp/warm-up
 
 # 7301 glove daemon PUB, 7302 server PUB, 7303 server commands, 7380 web viewer

@@ -12,6 +12,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/prehension server --compile-only   # numba's cache, once: no ~30 s compile at the first start
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -35,6 +35,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "DIR/clients/*.key may subscribe or send commands; gloves are reached with "
                         "DIR/server.key_secret and the daemon's DIR/<glove>.key or DIR/glove.key")
     parser.add_argument("--low-latency", action="store_true", help=cpu_latency.HELP)
+    parser.add_argument("--compile-only", action="store_true",
+                        help="load the server's compiled kernels (numba) and exit; on a machine's first "
+                        "run this compiles them into numba's disk cache (~30 s on 2 cores), so that the "
+                        "first real start does not: for install steps and image builds")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
 
 
@@ -75,6 +79,17 @@ def _config_bool(cfg: dict, key: str, path: str | None) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s server %(levelname)s %(message)s")
+    if args.compile_only:
+        import time
+
+        from server.service import MotionServer
+
+        t0 = time.monotonic()
+        print("motion server: loading its compiled kernels (compiling them if this machine has none "
+              "cached yet: ~30 s)", file=sys.stderr, flush=True)
+        MotionServer.warm_up()
+        print(f"motion server: kernels ready ({time.monotonic() - t0:.1f} s)", file=sys.stderr, flush=True)
+        return 0
     settings = _settings(args)
     import protocol
     from server.errors import ServerError
@@ -118,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
     except CliError:
         service.close()
         raise
+    logging.getLogger("server").info("loading the compiled kernels (a machine's first start compiles them: "
+                                     "~30 s; `prehension server --compile-only` does it ahead)")
     service.warm_up()
     signal.signal(signal.SIGTERM, lambda *_: service.stop())
     signal.signal(signal.SIGINT, lambda *_: service.stop())

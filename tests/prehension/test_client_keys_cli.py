@@ -55,8 +55,9 @@ def keyed(tmp_path_factory) -> KeyedServer:
                             env=cli_env(), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     server = KeyedServer(d, pub, cmd, proc)
     try:
-        # the server imports numpy/scipy/trimesh before it binds: a generous first timeout
-        r = server.ctl("add_actor", "--name", "ann", timeout=25)
+        # the server loads its kernels before it answers (and compiles them, ~30 s, where
+        # no numba cache exists yet and `make` did not run `server --compile-only`)
+        r = server.ctl("add_actor", "--name", "ann", timeout=90)
         assert r.returncode == 0, r.stderr
         r = server.ctl("add_object", "--name", "ball", "--shape", "sphere", "--params", '{"radius": 0.03}',
                        "--position", "[0.4, -0.18, 1.0]")

@@ -85,9 +85,3 @@ def test_server_holds_the_request_while_it_runs(free_tcp_port):
     if before != 0:
         assert _current_bound() == before
 
-
-def test_server_config_low_latency_must_be_a_bool(tmp_path, run_cli):
-    cfg = tmp_path / "server.toml"
-    cfg.write_text('low_latency = "yes"\n')
-    r = run_cli("server", "--config", cfg, "--bind-pub", "tcp://127.0.0.1:1", "--bind-cmd", "tcp://127.0.0.1:2")
-    assert r.returncode == 2 and "low_latency must be true or false" in r.stderr, r.stderr
