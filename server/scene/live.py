@@ -249,30 +249,32 @@ def live_step(a: Actor, side: str, target_body: np.ndarray, q_goal: np.ndarray |
     numpy finger path (the arm has moved, the fingers not); else None)."""
     t = live_tables(a, side)
     fingers = q_goal is not None
-    q, ik, state, touching, stage, near = live_kernel.live_step(
+    out = live_kernel.live_step(
         *t.arm, np.ascontiguousarray(target_body), *t.ik, *t.joints, *t.base, *t.sensors, a.q, t.hand_center,
         fingers, *t.hand, *t.groups, a.q if q_goal is None else q_goal, t.side_sensors, t.touch_sensors,
         reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
-    a.set_state(q, state)
-    if stage == 2:
-        return ik, t.touch_sensors[touching], None
-    return ik, None, (near if stage == 1 else None)
+    return _take(a, t, *out)
 
 
 def glove_step(a: Actor, side: str, values: np.ndarray, glove_tables: tuple, fingers: bool, pack, masks,
                reach_cap: float, margin: float):
     """:func:`live_step` toward what a glove frame's 16 ``values`` (finite: checked by
-    GloveMapping.check_values) ask through ``glove_tables`` (GloveMapping.kernel_tables),
-    the mapping inside the same compiled call (``live_kernel.glove_step``). ``fingers``
-    False: a holding hand, the arm only. Returns live_step's three results, then the
-    goal posture (for the numpy finger path; None when not ``fingers``) and the glove's
-    openness."""
+    ``glove_mapping.check_values``) ask through ``glove_tables``
+    (GloveMapping.kernel_tables), the mapping inside the same compiled call
+    (``live_kernel.glove_step``). ``fingers`` False: a holding hand, the arm only.
+    Returns live_step's three results, then the goal posture (for the numpy finger
+    path; None when not ``fingers``) and the glove's openness."""
     t = live_tables(a, side)
-    goal, openness, q, ik, state, touching, stage, near = live_kernel.glove_step(
+    goal, openness, *out = live_kernel.glove_step(
         values, *glove_tables, *t.glove_head, a.q, t.hand_center, fingers, *t.tail,
         reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
+    return (*_take(a, t, *out), goal if fingers else None, openness)
+
+
+def _take(a: Actor, t: LiveTables, q, ik, state, touching, stage, near) -> tuple:
+    """The actor takes a live kernel's posture and state; (IK errors, touching sensor
+    indices or None, the ``gather_near`` result for the numpy finger path or None)."""
     a.set_state(q, state)
-    goal = goal if fingers else None
     if stage == 2:
-        return ik, t.touch_sensors[touching], None, goal, openness
-    return ik, None, (near if stage == 1 else None), goal, openness
+        return ik, t.touch_sensors[touching], None
+    return ik, None, (near if stage == 1 else None)
