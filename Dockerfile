@@ -32,7 +32,7 @@ RUN useradd --create-home --uid 10001 --gid users --groups dialout prehension
 USER prehension
 
 # The IK, hand and live-glove kernels are numba functions cached on disk
-# (server/ik_kernel.py, live_kernel.py); site-packages is not writable by this user, so
+# (server/kernels/ik.py, live_kernel.py); site-packages is not writable by this user, so
 # the cache lives in its home. Compiling them takes ~30 s on a 2-core machine: do it
 # once here, not at every container start (numba recompiles by itself if the image runs
 # on a CPU of another kind). The scenario run adds the kernels scenarios use.

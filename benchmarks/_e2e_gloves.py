@@ -7,7 +7,7 @@ For each glove ``<prefix><i>`` it binds its own PUB socket on ``tcp://127.0.0.1:
 N daemons would: separate endpoints, separate glove names, each its own random
 ``session``) and publishes ``protocol.Hand`` frames exactly as ``prehension glove
 --device sim:?rate=120`` does: the values of frame k are the sim driver's reading of
-``glove_daemon.motion.reach_grasp_release(k / rate, period)`` (flexion × 1000 raw,
+``prehension.glove_daemon.scripted.reach_grasp_release(k / rate, period)`` (flexion × 1000 raw,
 palm position in metres, palm rotation from the angles) through the daemon's own
 default calibration for the sim glove (``calibration.frame_bytes``: flexion 0-1000 raw
 → 0-90°, identity tracker transform, so values 10-12 are the position and 13-15 the
@@ -55,12 +55,12 @@ single_core()
 import numpy as np  # noqa: E402
 import zmq  # noqa: E402
 
-import protocol  # noqa: E402
-from glove_daemon import profiles  # noqa: E402
-from glove_daemon.calibration import PalmSample, default_calibration, rotation_from_angles  # noqa: E402
-from glove_daemon.motion import reach_grasp_release  # noqa: E402
+from prehension import protocol  # noqa: E402
+from prehension.glove_daemon import profiles  # noqa: E402
+from prehension.glove_daemon.calibration import PalmSample, default_calibration, rotation_from_angles  # noqa: E402
+from prehension.glove_daemon.scripted import reach_grasp_release  # noqa: E402
 
-#: The daemon's send high-water mark (glove_daemon.daemon.DEFAULT_SNDHWM).
+#: The daemon's send high-water mark (prehension.glove_daemon.daemon.DEFAULT_SNDHWM).
 SNDHWM = 8
 
 

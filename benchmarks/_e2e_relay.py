@@ -5,7 +5,7 @@
 ``e2e.py --ceiling`` runs its glove-driven part against this instead of ``prehension
 server``: the same generator, the same viewers, the same commands, but each glove frame
 only becomes a pre-built posture (a real ``protocol.Posture`` of a rest actor, encoded
-once; per frame only ``seq``, ``t_ns`` and ``source`` change, then ``protocol.codec.pack_map``), and
+once; per frame only ``seq``, ``t_ns`` and ``source`` change, then ``prehension.protocol.codec.pack_map``), and
 a tick publishes an unsourced posture of an actor no glove frame moved for a second, as
 the server does (it sends postures of actors that changed). So the
 largest N it passes is what the harness itself can drive and count on this box: if the
@@ -32,14 +32,14 @@ single_core()
 
 import zmq  # noqa: E402
 
-import protocol  # noqa: E402
-from protocol.codec import pack_map  # noqa: E402
+from prehension import protocol  # noqa: E402
+from prehension.protocol.codec import pack_map  # noqa: E402
 
 
 def template() -> dict:
     """The wire map of a real posture (rest actor), to be re-packed per message."""
-    from server.command_schema import parse_command
-    from server.scene import Scene
+    from prehension.protocol.commands import parse_command
+    from prehension.server.scene import Scene
 
     s = Scene(quality=False)
     s.apply(parse_command("add_actor", {"name": "a0"}))

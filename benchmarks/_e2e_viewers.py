@@ -54,7 +54,7 @@ single_core()
 import numpy as np  # noqa: E402
 import zmq  # noqa: E402
 
-import protocol  # noqa: E402
+from prehension import protocol  # noqa: E402
 
 _KEY = b"\xa6source"
 _NIL = 0xC0

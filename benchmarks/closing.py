@@ -1,4 +1,4 @@
-"""Finger closing alone (``server.sensors.close_hands``) per hand, on the standard set of
+"""Finger closing alone (``prehension.server.sensors.closing.close_hands``) per hand, on the standard set of
 issue 5: the grasp is planned once per object, then only the closing is timed.
 
     python benchmarks/closing.py [--repeats 20]
@@ -22,11 +22,11 @@ single_core()
 import numpy as np  # noqa: E402
 
 from grasp_quality import build, standard_set  # noqa: E402
-from server.grasp_decision import HandMeasures, decide  # noqa: E402
-from server.grasp_frame import FrameSearch, preshape  # noqa: E402
-from server.model import build_model  # noqa: E402
-from server.sensors import ClosingHand, close_hands  # noqa: E402
-from server.strategies import get_strategy  # noqa: E402
+from prehension.server.grasp.decision import HandMeasures, decide  # noqa: E402
+from prehension.server.grasp.frame import FrameSearch, preshape  # noqa: E402
+from prehension.kinematics.model import build_model  # noqa: E402
+from prehension.server.sensors.closing import ClosingHand, close_hands  # noqa: E402
+from prehension.server.grasp.strategies import get_strategy  # noqa: E402
 
 
 def closing_inputs(model, obj):

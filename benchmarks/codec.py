@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 
-import protocol  # noqa: E402
+from prehension import protocol  # noqa: E402
 
 
 def sample_hand() -> protocol.Hand:

@@ -14,7 +14,7 @@
    fingers; the server stamps ``t_ns`` just before encoding); ``t_ns`` -> receipt
    (encode, PUB, hop to the subscriber). Run twice: as started by default, then with
    ``--low-latency`` on the daemon and the server (a PM QoS request keeping idle CPUs
-   awake, prehension/cpu_latency.py; the request is machine-wide, so on loopback it
+   awake, cli/cpu_latency.py; the request is machine-wide, so on loopback it
    covers the subscriber too), when this user may make the request; the ratio of the
    medians is printed.
 2. Glove-driven actors at 120 Hz, ``--viewers`` (16) viewers: for N in 1, 2, 4, 8, 16,
@@ -81,9 +81,9 @@ single_core()
 import numpy as np  # noqa: E402
 import zmq  # noqa: E402
 
-import protocol  # noqa: E402
-from glove_daemon.motion import OBJECT_POSITION  # noqa: E402
-from server.scene.actors import base_pose  # noqa: E402
+from prehension import protocol  # noqa: E402
+from prehension.glove_daemon.scripted import OBJECT_POSITION  # noqa: E402
+from prehension.server.scene.actors import base_pose  # noqa: E402
 
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 HERE = ROOT / "benchmarks"

@@ -35,8 +35,8 @@ import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 import zmq  # noqa: E402
 
-import protocol  # noqa: E402
-from glove_daemon.emulators import make_emulator  # noqa: E402
+from prehension import protocol  # noqa: E402
+from prehension.glove_daemon.emulators import make_emulator  # noqa: E402
 
 
 def free_port() -> int:

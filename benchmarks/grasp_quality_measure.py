@@ -1,4 +1,4 @@
-"""Time one grasp-quality evaluation (server.grasp_quality) against the number of contacts.
+"""Time one grasp-quality evaluation (prehension.server.grasp.quality) against the number of contacts.
 
     /work/venv/bin/python benchmarks/grasp_quality_measure.py [--repeat 41] [--json]
 
@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
-from server.grasp_quality import MODELS, contact_wrenches, grasp_quality  # noqa: E402
+from prehension.server.grasp.quality import MODELS, contact_wrenches, grasp_quality  # noqa: E402
 
 RADIUS = 0.04
 COUNTS = (2, 3, 5, 10, 20)

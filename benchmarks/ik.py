@@ -50,10 +50,10 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from server.ik import ArmIK, arm_chain  # noqa: E402
-from server.kinematics import hand_center_pose  # noqa: E402
-from server.model import build_model  # noqa: E402
-from server.urdf import to_urdf  # noqa: E402
+from prehension.server.ik import ArmIK, arm_chain  # noqa: E402
+from prehension.kinematics.fk import hand_center_pose  # noqa: E402
+from prehension.kinematics.model import build_model  # noqa: E402
+from prehension.kinematics.urdf import to_urdf  # noqa: E402
 
 SIDE = "right"
 POSITION_TOLERANCE = 1e-3  # metres: the success thresholds, restated here on

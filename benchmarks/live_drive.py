@@ -15,7 +15,7 @@ and the service's whole per-frame path for N glove-driven actors.
    ``--runs`` runs, by CPU time of the process (the wall-clock rate is printed too).
 
 The 16 glove values are built as the daemon does for ``sim:`` (flexion fractions × 90,
-palm position, angles) from ``glove_daemon.motion.reach_grasp_release(t)``, each
+palm position, angles) from ``prehension.glove_daemon.scripted.reach_grasp_release(t)``, each
 glove at its own phase of the cycle.
 """
 
@@ -36,11 +36,11 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-import protocol  # noqa: E402
-from glove_daemon.motion import OBJECT_POSITION, reach_grasp_release  # noqa: E402
-from server.command_schema import parse_command  # noqa: E402
-from server.glove_mapping import GloveMapping  # noqa: E402
-from server.scene import Scene  # noqa: E402
+from prehension import protocol  # noqa: E402
+from prehension.glove_daemon.scripted import OBJECT_POSITION, reach_grasp_release  # noqa: E402
+from prehension.protocol.commands import parse_command  # noqa: E402
+from prehension.server.live.mapping import GloveMapping  # noqa: E402
+from prehension.server.scene import Scene  # noqa: E402
 
 GLOVE_HZ = 120.0
 
@@ -83,7 +83,7 @@ def drive_hand_figures(frames: int, period: float, radius: float) -> dict:
 
 def service_ceiling(n_actors: int, seconds_of_gloves: float, period: float) -> dict:
     """Glove frames per second through MotionServer._glove_frame for n_actors."""
-    from server.service import MotionServer
+    from prehension.server.service import MotionServer
 
     srv = MotionServer(bind_pub="tcp://127.0.0.1:0", bind_cmd="tcp://127.0.0.1:0")
     try:

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
-from server.objects import MeshObject, make_object  # noqa: E402
+from prehension.objects import MeshObject, make_object  # noqa: E402
 
 N_POINTS = 40
 

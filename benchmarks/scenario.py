@@ -37,7 +37,7 @@ TARGET = 20.0
 
 
 def scene_only(scenario, rate: float) -> float:
-    from server.scene import Scene, SceneError
+    from prehension.server.scene import Scene, SceneError
 
     scene = Scene()
     for c in scenario.setup_commands():
@@ -62,8 +62,8 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=60.0)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    from server.scenario_file import load_scenario
-    from server.scenario_runner import run_scenario
+    from prehension.server.scenario.file import load_scenario
+    from prehension.server.scenario.runner import run_scenario
 
     root = Path(__file__).resolve().parent.parent
     files = args.files or [str(root / "examples/give_and_back.toml"), str(root / "examples/frustum_two_actors.toml")]

@@ -53,8 +53,8 @@ from _common import stop_processes  # noqa: E402
 import msgpack  # noqa: E402
 import zmq  # noqa: E402
 
-import protocol  # noqa: E402
-from protocol import ProtocolError  # noqa: E402
+from prehension import protocol  # noqa: E402
+from prehension.protocol import ProtocolError  # noqa: E402
 
 TOPIC = b"hand/rogue"
 GLOVE_RATE = 60.0
@@ -396,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     rng = random.Random(args.seed)
     t_begin = time.monotonic()
 
-    from glove_daemon.emulators import make_emulator
+    from prehension.glove_daemon.emulators import make_emulator
 
     emulator = make_emulator("5dt16")
     emulator.start()

@@ -16,8 +16,8 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from clients.curve import ClientKeys, silence_hint
-from clients.errors import ClientError
+from prehension.transport.client_keys import ClientKeys, silence_hint
+from prehension.clients.errors import ClientError
 
 log = logging.getLogger(__name__)
 
@@ -87,12 +87,12 @@ def send_request(endpoint: str, payload: bytes, request_id: Any, timeout: float,
     ``keys``: connect as a CURVE client (a refused key is never answered: the request
     does not reach the server). Raises NoReply when nothing comes back within
     ``timeout`` seconds (its message says what to check about keys), or when the answer
-    is not a valid reply with our ``request_id``; prehension.security.KeysError for
+    is not a valid reply with our ``request_id``; prehension.transport.security.KeysError for
     unreadable keys.
     """
     import zmq
 
-    import protocol
+    from prehension import protocol
 
     ctx = zmq.Context.instance()
     sock = ctx.socket(zmq.REQ)

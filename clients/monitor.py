@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import protocol
+from prehension import protocol
 
 __all__ = ["MonitorState"]
 

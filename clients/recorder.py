@@ -15,9 +15,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from clients.curve import ClientKeys, silence_hint
-from clients.errors import ClientError
-from protocol.recording import RecordingWriter
+from prehension.transport.client_keys import ClientKeys, silence_hint
+from prehension.clients.errors import ClientError
+from prehension.protocol.recording import RecordingWriter
 
 log = logging.getLogger(__name__)
 
@@ -48,10 +48,10 @@ def open_subscriber(endpoint: str, max_size: int | None = None, keys: ClientKeys
     (:data:`TOPICS`); frames over ``max_size`` (default the protocol's 1 MiB) plus the
     topic are refused by ZeroMQ itself. With ``keys`` the socket is a CURVE client of
     the server (a refused key receives nothing, never an error). Raises ClientError for
-    a malformed endpoint, prehension.security.KeysError for unreadable keys."""
+    a malformed endpoint, prehension.transport.security.KeysError for unreadable keys."""
     import zmq
 
-    import protocol
+    from prehension import protocol
 
     limit = protocol.DEFAULT_MAX_SIZE if max_size is None else max_size
     sock = zmq.Context.instance().socket(zmq.SUB)
@@ -88,7 +88,7 @@ def record(endpoint: str, path: str, *, duration: float | None = None, overwrite
     """
     import zmq
 
-    import protocol
+    from prehension import protocol
 
     limit = protocol.DEFAULT_MAX_SIZE if max_size is None else max_size
     stats = RecorderStats()

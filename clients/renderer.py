@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from clients.errors import ClientError
-from clients.timeline import Snapshot, object_mesh
+from prehension.clients.errors import ClientError
+from prehension.clients.timeline import Snapshot, object_mesh
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +55,7 @@ def scene_bounds(snapshots: list[Snapshot]) -> np.ndarray:
 
 
 def _draw(ax, snap: Snapshot, meshes: dict, colors: dict[str, str], t0_ns: int, marker_scale: float) -> None:
-    from clients.drawing import draw_actor, draw_mesh
+    from prehension.clients.drawing import draw_actor, draw_mesh
 
     if snap.scene is not None:
         for obj in snap.scene.objects:
@@ -93,9 +93,9 @@ def _body_meshes(model, posture, cache: dict) -> list[tuple[np.ndarray, np.ndarr
     forearms, palms) from this version's model at the recorded height and the posture's
     DOFs; none when the recorded layout is not this model's (then only bones are drawn).
     The hand length is not on the wire, so palms use the default proportion."""
-    from server.kinematics import forward_kinematics, volume_poses
-    from server.model import ModelError, build_model
-    from server.objects import make_object
+    from prehension.kinematics.fk import forward_kinematics, volume_poses
+    from prehension.kinematics.model import ModelError, build_model
+    from prehension.objects import make_object
 
     key = ("model", model.height, model.joint_names)
     if key not in cache:
@@ -125,7 +125,7 @@ def render(snapshots: list[Snapshot], out: str | Path, options: RenderOptions | 
     one picture per snapshot (``out`` itself for one, ``<stem>_<k>.png`` for several).
     ``t0_ns`` is the time shown as 0 (default the first snapshot's). Returns the files
     written. Raises ClientError for another suffix or an empty selection."""
-    from clients.drawing import equal_axes, new_figure
+    from prehension.clients.drawing import equal_axes, new_figure
 
     opts = options or RenderOptions()
     out = Path(out)

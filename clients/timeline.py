@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import protocol
-from clients.errors import ExportError
-from protocol.recording import read_recording
+from prehension import protocol
+from prehension.clients.errors import ExportError
+from prehension.protocol.recording import read_recording
 
 log = logging.getLogger(__name__)
 
@@ -214,11 +214,11 @@ def parse_frames(spec: str | None, count: int) -> list[int]:
 
 
 def object_mesh(obj: protocol.SceneObject):
-    """The world-frame trimesh of a scene object (server.objects.make_object with its
+    """The world-frame trimesh of a scene object (prehension.objects.make_object with its
     shape, params and pose), or None if it cannot be built here (e.g. a ``mesh`` whose
     ``path`` exists only on the server): logged, the caller draws without it."""
-    from server.errors import ServerError
-    from server.objects import make_object
+    from prehension.server.errors import ServerError
+    from prehension.objects import make_object
 
     try:
         return make_object(obj.shape, _thaw(obj.params), np.asarray(obj.pose, float)).mesh()

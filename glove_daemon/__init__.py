@@ -14,7 +14,7 @@ sockets; the rest is pure):
 
 from __future__ import annotations
 
-from glove_daemon.errors import (
+from prehension.glove_daemon.errors import (
     CalibrationError,
     DeviceUnavailable,
     GloveDaemonError,

@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from glove_daemon.errors import CalibrationError
-from glove_daemon.profiles import LENGTH_UNITS, DeviceProfile
+from prehension.glove_daemon.errors import CalibrationError
+from prehension.glove_daemon.profiles import LENGTH_UNITS, DeviceProfile
 
 __all__ = ["Calibration", "PalmSample", "default_calibration", "load_calibration", "format_calibration",
            "calibration_from_captures", "rotation_from_angles", "angles_from_rotation",

@@ -35,9 +35,9 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from glove_daemon.calibration import Calibration, PalmSample
-from glove_daemon.drivers import Driver, Reading
-from glove_daemon.errors import DeviceUnavailable, GloveDaemonError
+from prehension.glove_daemon.calibration import Calibration, PalmSample
+from prehension.glove_daemon.drivers import Driver, Reading
+from prehension.glove_daemon.errors import DeviceUnavailable, GloveDaemonError
 
 __all__ = ["GloveDaemon", "DeviceSupervisor", "RateLimitedWarning", "check_bind", "make_publisher",
            "DEFAULT_BIND", "DEFAULT_SNDHWM"]
@@ -144,7 +144,7 @@ class GloveDaemon:
     def __init__(self, glove: Driver, tracker: Driver | None, calibration: Calibration, name: str,
                  send: Callable[[list[bytes]], Any], record: BinaryIO | None = None,
                  tracker_stale_s: float = 0.25, warn_interval_s: float = 5.0) -> None:
-        import protocol
+        from prehension import protocol
 
         self._protocol = protocol
         self.glove = glove
@@ -275,7 +275,7 @@ def make_publisher(endpoint: str, sndhwm: int = DEFAULT_SNDHWM, keys: Any = None
     """A bound PUB socket and its send function. SNDHWM bounds each subscriber's queue
     (ZeroMQ drops frames for a subscriber whose queue is full, never blocks the
     daemon); LINGER 0 so shutdown never waits for slow peers. With ``keys`` (a
-    prehension.security.Keys) the socket is a CURVE server with identity ``key_name``
+    prehension.transport.security.Keys) the socket is a CURVE server with identity ``key_name``
     that accepts the motion server's key and ``clients/*.key`` only."""
     import zmq
 
@@ -284,7 +284,7 @@ def make_publisher(endpoint: str, sndhwm: int = DEFAULT_SNDHWM, keys: Any = None
     sock.setsockopt(zmq.SNDHWM, sndhwm)
     sock.setsockopt(zmq.LINGER, 0)
     if keys is not None:
-        from prehension import security
+        from prehension.transport import security
         try:
             security.curve_server(sock, keys, identity=key_name, also_allow=(security.SERVER_IDENTITY,))
         except security.KeysError as exc:

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from glove_daemon.motion import HandPose
+from prehension.glove_daemon.scripted import HandPose
 
 __all__ = [
     "fivedt16_data", "fivedt16_info", "fivedt5_report", "fivedt5_info", "cyberglove_record",
@@ -79,7 +79,7 @@ def pose_channels(device: str, pose: HandPose, sensors: int = 18) -> np.ndarray:
     proximal flexion), ``cyberglove`` (``sensors`` channels 1–254), ``text`` (10 raw
     readings 0–1023).
     """
-    from glove_daemon import profiles
+    from prehension.glove_daemon import profiles
 
     f = pose.flexion
     if device == "5dt16":

@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from glove_daemon import profiles
-from glove_daemon.calibration import PalmSample, rotation_from_angles, rotation_from_quaternion
-from glove_daemon.errors import DeviceUnavailable, RecordingError, SpecError
-from glove_daemon.motion import reach_grasp_release
-from glove_daemon.packetizers import (
+from prehension.glove_daemon import profiles
+from prehension.glove_daemon.calibration import PalmSample, rotation_from_angles, rotation_from_quaternion
+from prehension.glove_daemon.errors import DeviceUnavailable, RecordingError, SpecError
+from prehension.glove_daemon.scripted import reach_grasp_release
+from prehension.glove_daemon.packetizers import (
     CyberGlovePacketizer,
     FastrakPacketizer,
     FiveDT5Packetizer,
@@ -41,7 +41,7 @@ from glove_daemon.packetizers import (
     Report,
     TextPacketizer,
 )
-from glove_daemon.spec import GLOVE_SCHEMES, TRACKER_SCHEMES, DeviceSpec
+from prehension.glove_daemon.spec import GLOVE_SCHEMES, TRACKER_SCHEMES, DeviceSpec
 
 __all__ = ["Reading", "Driver", "SerialDriver", "FiveDT16Driver", "FiveDT5Driver", "CyberGloveDriver",
            "FastrakDriver", "TextDriver", "SimDriver", "ReplayDriver", "open_driver", "read_recording"]
@@ -370,7 +370,7 @@ class TextDriver(SerialDriver):
 
 class SimDriver(Driver):
     """A synthetic glove with palm values: the scripted reach–grasp–release
-    (``glove_daemon.motion``) at ``rate`` Hz (default 60) with cycle ``period`` s
+    (``prehension.glove_daemon.scripted``) at ``rate`` Hz (default 60) with cycle ``period`` s
     (default 4). Flex raw scale 0–1000, palm in metres; frame k is the pose at k/rate."""
 
     profile = profiles.SIM
@@ -416,7 +416,7 @@ def read_recording(path: str | Path) -> list[Any]:
     """
     import msgpack
 
-    import protocol
+    from prehension import protocol
 
     try:
         data = Path(path).read_bytes()

@@ -3,7 +3,7 @@
 An emulator opens ``os.openpty()``, keeps the master side and offers the slave's
 ``/dev/pts/N`` name (or a symlink to it, ``link``) for a driver to open exactly like
 ``/dev/ttyUSB0``. A background thread answers commands (command protocols) and
-writes reports of the scripted reach–grasp–release (``glove_daemon.motion``) at
+writes reports of the scripted reach–grasp–release (``prehension.glove_daemon.scripted``) at
 ``rate`` Hz, never faster than the device's baud rate allows (19200 baud 8N1 ≈ 1920
 bytes/s): a pty passes bytes instantly, so the emulator paces itself. Each report is
 written with one ``write`` so its last byte's time is known (``sent``).
@@ -27,8 +27,8 @@ from typing import Callable
 
 import numpy as np
 
-from glove_daemon import device_bytes
-from glove_daemon.motion import HandPose, reach_grasp_release
+from prehension.glove_daemon import device_bytes
+from prehension.glove_daemon.scripted import HandPose, reach_grasp_release
 
 __all__ = ["SentReport", "Emulator", "FiveDT16Emulator", "FiveDT5Emulator", "CyberGloveEmulator",
            "FastrakEmulator", "TextEmulator", "EMULATORS", "make_emulator"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from urllib.parse import parse_qsl
 
-from glove_daemon.errors import SpecError
+from prehension.glove_daemon.errors import SpecError
 
 __all__ = ["DeviceSpec", "parse_spec", "OPTIONS", "GLOVE_SCHEMES", "TRACKER_SCHEMES"]
 

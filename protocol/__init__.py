@@ -17,7 +17,7 @@ See docs/protocol.md for every type, field, encoding and limit.
 
 from __future__ import annotations
 
-from protocol.codec import (
+from prehension.protocol.codec import (
     DEFAULT_MAX_SIZE,
     MAX_TOPIC_LEN,
     decode,
@@ -26,7 +26,7 @@ from protocol.codec import (
     encode_posture,
     stream_unpacker,
 )
-from protocol.commands import (
+from prehension.protocol.envelope import (
     ErrorInfo,
     Reply,
     Request,
@@ -35,15 +35,15 @@ from protocol.commands import (
     encode_reply,
     encode_request,
 )
-from protocol.errors import (
+from prehension.protocol.errors import (
     DecodeError,
     MessageTooLarge,
     ProtocolError,
     UnsupportedVersion,
     ValidationError,
 )
-from protocol.fields import MAX_DEPTH, MAX_NAME_LEN, FrozenMap
-from protocol.messages import (
+from prehension.protocol.fields import MAX_DEPTH, MAX_NAME_LEN, FrozenMap
+from prehension.protocol.messages import (
     HAND_SIDES,
     HAND_VALUES,
     VERSION,

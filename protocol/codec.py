@@ -4,7 +4,7 @@ Limits are applied before any parsing: a frame over ``max_size`` bytes is reject
 unread, and msgpack is told that no str/bin/array/map/ext can be longer than the
 payload itself, so a 6-byte message cannot declare a 4-GiB array and make the
 unpacker allocate it (a decompression bomb). Nesting is bounded by msgpack's own
-stack (1024) and, inside free-form values, by :data:`protocol.fields.MAX_DEPTH`.
+stack (1024) and, inside free-form values, by :data:`prehension.protocol.fields.MAX_DEPTH`.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import msgpack
 
 import numpy as np
 
-from protocol.errors import DecodeError, MessageTooLarge, ValidationError
-from protocol.fields import _F4, _F32_MAX, check_name, check_uint
-from protocol.messages import (HAND_SIDES, VERSION, Event, Hand, HandState, Message, Model, Posture, Scene,
+from prehension.protocol.errors import DecodeError, MessageTooLarge, ValidationError
+from prehension.protocol.fields import _F4, _F32_MAX, check_name, check_uint
+from prehension.protocol.messages import (HAND_SIDES, VERSION, Event, Hand, HandState, Message, Model, Posture, Scene,
                                SourceFrame, check_version)
 
 __all__ = ["DEFAULT_MAX_SIZE", "MAX_TOPIC_LEN", "encode", "decode", "unpack_map", "pack_map",
@@ -183,7 +183,7 @@ def decode(frames: Sequence[Any], *, max_size: int = DEFAULT_MAX_SIZE) -> Messag
     """Decode ``[topic, payload]`` frames into a validated message.
 
     ``frames`` items may be bytes, bytearray, memoryview or any buffer (zmq.Frame).
-    Raises a :class:`~protocol.errors.ProtocolError` subclass for anything else than a
+    Raises a :class:`~prehension.protocol.errors.ProtocolError` subclass for anything else than a
     valid message, including a topic that does not match the content
     (``reason="topic_mismatch"``); never another exception for any input.
     """

@@ -1,7 +1,7 @@
 """Field validators shared by every message type (pure functions, no I/O).
 
 Each checker takes the raw value and the field's key path, and returns the normalised
-value or raises :class:`~protocol.errors.ValidationError`. They are used both when a
+value or raises :class:`~prehension.protocol.errors.ValidationError`. They are used both when a
 message is built in Python and when one is decoded, so both paths accept exactly the
 same values.
 """
@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from protocol.errors import ValidationError
+from prehension.protocol.errors import ValidationError
 
 __all__ = [
     "MAX_NAME_LEN",

@@ -15,8 +15,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from protocol.errors import UnsupportedVersion, ValidationError
-from protocol.fields import (
+from prehension.protocol.errors import UnsupportedVersion, ValidationError
+from prehension.protocol.fields import (
     FrozenMap,
     check_bool,
     check_float,

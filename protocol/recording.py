@@ -42,7 +42,7 @@ from typing import Any, Callable
 
 import msgpack
 
-from protocol.errors import ProtocolError
+from prehension.protocol.errors import ProtocolError
 
 
 class RecordingError(ProtocolError):
@@ -176,7 +176,7 @@ class RecordingWriter:
 
     def write_message(self, msg: Any, t_ns: int | None = None) -> None:
         """Append a protocol message (Model, Posture, Scene, Event, Hand), encoded."""
-        import protocol  # the package itself: encode/decode are imported lazily
+        from prehension import protocol  # the package itself: encode/decode are imported lazily
 
         topic, payload = protocol.encode(msg)
         self.write(topic, payload, t_ns)
@@ -328,7 +328,7 @@ class RecordingReader:
                 yield t_ns, topic, payload
 
     def __iter__(self) -> Iterator[tuple[int, str, Any]]:
-        import protocol  # the package itself: encode/decode are imported lazily
+        from prehension import protocol  # the package itself: encode/decode are imported lazily
 
         limit = protocol.DEFAULT_MAX_SIZE if self.max_size is None else self.max_size
         self.invalid = 0

@@ -85,7 +85,7 @@ README_GIF = ("give_and_back", (20, -70), TWO_ACTORS, (640, 480))
 README_GIF_WIDTH = 400
 
 # Figure 6: one object per grasp type, 40 cm in front of alice's right shoulder. The
-# object sizes are chosen so that the paper's Table 1 (server/grasp_decision.py) picks
+# object sizes are chosen so that the paper's Table 1 (server/grasp/decision.py) picks
 # that type by itself; the scenario names the strategy too so a later change of a
 # threshold shows up as a different picture, not a silently different grasp.
 GRASP_OBJECT_AT = (0.40, -0.15, 0.9975)

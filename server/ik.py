@@ -6,13 +6,13 @@ Damped least squares on the geometric Jacobian, linearised at the current postur
 * joint limits always respected: a joint that sits on a limit and is pushed outward
   is removed from the Jacobian for that step (an active set), then every step is
   clamped into the limits;
-* a secondary pull toward a natural posture (:data:`server.model.NATURAL_ARM_DEG`)
+* a secondary pull toward a natural posture (:data:`prehension.kinematics.model.NATURAL_ARM_DEG`)
   projected into the task's null space, so arms do not end with odd elbows;
 * restarts from the natural posture and seeded random postures when a cold solve
   stalls (the rest posture has the elbow on its 0-degree limit);
 * a batch mode that solves many hands in one call; the single solve is a batch of
   one, so both follow exactly the same arithmetic. The iteration itself is compiled
-  with numba (:mod:`server.ik_kernel` says why).
+  with numba (:mod:`prehension.server.kernels.ik` says why).
 
 Targets are hand-center poses (4, 4) in the actor's body frame (the exported URDF's
 root). Errors a caller expects (an unreachable target) are results with a reason;
@@ -28,9 +28,9 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from server.errors import ServerError
-from server import ik_kernel
-from server.model import ARM_DOFS, NATURAL_ARM_DEG, PREFIX, ActorModel, _side
+from prehension.server.errors import ServerError
+from prehension.server.kernels import ik as ik_kernel
+from prehension.kinematics.model import ARM_DOFS, NATURAL_ARM_DEG, PREFIX, ActorModel, _side
 
 #: Success thresholds (the issue's targets).
 POSITION_TOLERANCE = 1e-3  # metres
@@ -231,7 +231,7 @@ class ArmIK:
         :meth:`track` passes them: (chain DOF indices, offsets, axes, tool offset, tool
         rotation, lower, upper, natural) and (weight, max iterations, null-space gain,
         damping, max step, position and orientation tolerances). For a caller that
-        runs the solve inside its own kernel (server/live_kernel.py)."""
+        runs the solve inside its own kernel (server/kernels/live.py)."""
         c = self.chain
         return ((np.asarray(c.dofs, dtype=np.int64), c.offsets, c.axes, c.tool_offset, c.tool_rotation, c.lower,
                  c.upper, c.natural),

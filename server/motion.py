@@ -24,7 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
-from server.errors import ServerError
+from prehension.server.errors import ServerError
 
 #: Profile names, as used by the ``grasp`` command's ``profile`` field.
 PROFILES: tuple[str, ...] = ("poly", "linear", "minjerk")

@@ -26,15 +26,15 @@ from typing import Any
 import numpy as np
 import zmq
 
-import protocol
-from prehension import security
-from prehension.security import KeysError
-from protocol import ProtocolError
-from server import command_schema as cs
-from server import snapshot as sn
-from server.errors import ServerError
-from server.glove_mapping import GloveMapping, GloveMappingError
-from server.scene import Scene, SceneError
+from prehension import protocol
+from prehension.transport import security
+from prehension.transport.security import KeysError
+from prehension.protocol import ProtocolError
+from prehension.protocol import commands as cs
+from prehension.server import snapshot as sn
+from prehension.server.errors import ServerError
+from prehension.server.live.mapping import GloveMapping, GloveMappingError
+from prehension.server.scene import Scene, SceneError
 
 log = logging.getLogger(__name__)
 
@@ -116,7 +116,7 @@ class MotionServer:
                  gloves: dict[str, str] | None = None, rate: float = 60.0, insecure: bool = False,
                  max_size: int = protocol.DEFAULT_MAX_SIZE, context: zmq.Context | None = None,
                  keys: Any = None, snapshot: str | None = None):
-        """``keys``: a prehension.security.Keys; PUB and ROUTER become CURVE servers that
+        """``keys``: a prehension.transport.security.Keys; PUB and ROUTER become CURVE servers that
         accept only the allowed client keys, and glove SUBs connect as CURVE clients.
         ``snapshot``: a file the scene is restored from at start and kept in from then on
         (server/snapshot.py; ServiceError if it cannot be written)."""
@@ -196,10 +196,10 @@ class MotionServer:
         on a machine's first start (no cache yet) the compilation itself, tens of
         seconds, which must not freeze a running loop. Pure computations on a
         throw-away scene."""
-        from server.command_schema import parse_command
-        from server.ik import ArmIK
-        from server.model import build_model
-        from server.sensors import hand_kinematics, hand_sensor_centres
+        from prehension.protocol.commands import parse_command
+        from prehension.server.ik import ArmIK
+        from prehension.kinematics.model import build_model
+        from prehension.server.sensors.closing import hand_kinematics, hand_sensor_centres
 
         model = build_model()
         ArmIK(model, "right").solve(np.eye(4))

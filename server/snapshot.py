@@ -36,9 +36,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from server import command_schema as cs
-from server.errors import ServerError
-from server.model import SIDES
+from prehension.protocol import commands as cs
+from prehension.server.errors import ServerError
+from prehension.kinematics.model import SIDES
 
 log = logging.getLogger(__name__)
 
@@ -61,7 +61,7 @@ class SnapshotError(ServerError):
 class GloveRecord:
     """A glove the server subscribed to: ``endpoint`` its daemon's PUB, ``attached``
     (actor, side) of the hand it drives, or None, and its mapping's fl3/fl2 coupling
-    ratio (server/glove_mapping.py; None: the default)."""
+    ratio (server/live/mapping.py; None: the default)."""
 
     name: str
     endpoint: str | None
@@ -94,7 +94,7 @@ def scene_to_snapshot(scene, gloves: Mapping[str, GloveRecord] | list[GloveRecor
                       written_ns: int | None = None) -> dict:
     """The scene as a dict of plain lists, floats and strings, for :func:`encode_snapshot`.
 
-    ``scene`` a :class:`server.scene.Scene`; ``gloves`` the service's gloves. Body parts
+    ``scene`` a :class:`prehension.server.scene.Scene`; ``gloves`` the service's gloves. Body parts
     held as objects (a handshake in progress) are left out: they are actions, not state.
     The dict shares no mutable state with the scene (it may be serialised in another
     thread while the scene moves on).
@@ -184,7 +184,7 @@ def restore(scene, snapshot: Mapping[str, Any]) -> Restored:
     depends on it; the rest comes back. Raises SnapshotError if ``snapshot`` is not a
     snapshot of this version or the scene is not empty.
     """
-    from server.scene import SceneError
+    from prehension.server.scene import SceneError
 
     check_snapshot(snapshot)
     if scene.actors or scene.objects:

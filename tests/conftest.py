@@ -87,7 +87,7 @@ class CommandClient:
         self.n = 0
 
     def call(self, cmd: str, **args):
-        import protocol
+        from prehension import protocol
 
         self.n += 1
         self.sock.send(protocol.encode_request(protocol.Request(self.n, cmd, args)))

@@ -1,6 +1,6 @@
 """`prehension view web`: the web viewer (an HTTP + WebSocket gateway and its page).
 
-Entry points for ``prehension/commands/view.py`` (this module imports nothing heavy,
+Entry points for ``cli/commands/view.py`` (this module imports nothing heavy,
 so it can be imported while the CLI builds its parser):
 
 - :func:`add_arguments` adds ``--server``, ``--http``, ``--insecure``,
@@ -15,8 +15,8 @@ so it can be imported while the CLI builds its parser):
 not secure the HTTP side (plain HTTP, so a non-loopback ``--http`` still needs
 ``--insecure``).
 
-The gateway is in :mod:`clients.web.gateway`, its pure core in
-:mod:`clients.web.state`, the page in ``index.html``, ``viewer.js``, ``viewer.css``.
+The gateway is in :mod:`prehension.clients.web.gateway`, its pure core in
+:mod:`prehension.clients.web.state`, the page in ``index.html``, ``viewer.js``, ``viewer.css``.
 See docs/web_viewer.md.
 """
 
@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-size", type=int, default=None, metavar="BYTES",
                         help="largest server message accepted (default: the protocol's 1 MiB)")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
-    from clients.curve import add_arguments as add_key_arguments
+    from prehension.transport.client_keys import add_arguments as add_key_arguments
 
     add_key_arguments(parser)
 
@@ -53,9 +53,9 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import sys
 
-    import protocol
-    from clients.web.gateway import Gateway, is_loopback, parse_http_address
-    from clients.web.state import WebError
+    from prehension import protocol
+    from prehension.clients.web.gateway import Gateway, is_loopback, parse_http_address
+    from prehension.clients.web.state import WebError
     from prehension.cli import CliError
 
     logging.basicConfig(level=getattr(logging, args.log_level.upper()), stream=sys.stderr,
@@ -73,8 +73,8 @@ def run(args: argparse.Namespace) -> int:
     max_size = args.max_size if args.max_size is not None else protocol.DEFAULT_MAX_SIZE
     if max_size <= 0:
         raise CliError("--max-size must be > 0")
-    from clients.curve import load_client_keys
-    from prehension.security import KeysError
+    from prehension.transport.client_keys import load_client_keys
+    from prehension.transport.security import KeysError
 
     try:
         keys = load_client_keys(args.keys, args.key_name)

@@ -4,8 +4,8 @@ WebSocket server (websockets' asyncio server) on one port.
 - ``GET /`` (and ``/index.html``, ``/viewer.js``, ``/viewer.css``) serve the page from
   the package, over plain HTTP: websockets' ``process_request`` answers them before
   any WebSocket handshake. ``GET /ws`` upgrades to a WebSocket that streams JSON texts
-  (see :func:`clients.web.state.browser_json`), one per message.
-- Each browser has its own :class:`~clients.web.state.ClientSlots` and one sender
+  (see :func:`prehension.clients.web.state.browser_json`), one per message.
+- Each browser has its own :class:`~prehension.clients.web.state.ClientSlots` and one sender
   task: the ZeroMQ reader only overwrites slots, never waits for a browser, so one
   slow tab neither slows the others nor builds a backlog. The socket send buffer of
   each browser is kept small for the same reason (a large kernel buffer is a queue
@@ -40,10 +40,10 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Response
 
-import protocol
-from clients.curve import ClientKeys, silence_hint
-from clients.web.state import ClientSlots, LatestState, WebError, browser_json
-from prehension.security import KeysError
+from prehension import protocol
+from prehension.transport.client_keys import ClientKeys, silence_hint
+from prehension.clients.web.state import ClientSlots, LatestState, WebError, browser_json
+from prehension.transport.security import KeysError
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +110,7 @@ def is_loopback(host: str) -> bool:
 
 
 def _load_static() -> dict[str, tuple[bytes, str]]:
-    root = importlib.resources.files("clients.web")
+    root = importlib.resources.files("prehension.clients.web")
     return {path: (root.joinpath(name).read_bytes(), ctype) for path, (name, ctype) in STATIC.items()}
 
 

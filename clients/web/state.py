@@ -21,7 +21,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-import protocol
+from prehension import protocol
 
 #: Events kept per browser while it is not reading, and in the cache for late joiners.
 EVENTS_KEPT = 16

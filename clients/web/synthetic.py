@@ -7,7 +7,7 @@ stand around. :class:`SyntheticStream` is pure (time in, messages out);
 :func:`publish` puts it on a ZeroMQ PUB socket for tests, screenshots and trying the
 page without a server::
 
-    python -m clients.web.synthetic tcp://127.0.0.1:7302 --seconds 60
+    python -m prehension.clients.web.synthetic tcp://127.0.0.1:7302 --seconds 60
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Iterable
 
 import numpy as np
 
-import protocol
+from prehension import protocol
 
 
 def yaw_pose(position: Iterable[float], yaw_deg: float) -> np.ndarray:
@@ -54,7 +54,7 @@ class SyntheticStream:
 
     def __init__(self, actors: Iterable[SyntheticActor] = DEFAULT_ACTORS, period_s: float = 2.0,
                  height: float = 1.75) -> None:
-        from server.model import build_model
+        from prehension.kinematics.model import build_model
 
         self.actors = tuple(actors)
         self.period_s = period_s
@@ -92,7 +92,7 @@ class SyntheticStream:
                  source_capture_ns: int | None = None) -> list[protocol.Posture]:
         """One posture per actor at ``t_s``. ``t_ns`` defaults to ``time.time_ns()``
         taken after the kinematics, as a server stamps a posture it has just computed."""
-        from server.kinematics import forward_kinematics, sensor_spheres
+        from prehension.kinematics.fk import forward_kinematics, sensor_spheres
 
         m = self.model
         computed = []

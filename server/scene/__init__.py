@@ -2,15 +2,15 @@
 
 Pure: no sockets and no clock. Time only moves in :meth:`Scene.step` (``dt`` seconds
 of simulated time); commands come in through :meth:`Scene.apply` as the typed values
-of :mod:`server.command_schema`; snapshots come out as :mod:`protocol` messages, so the
+of :mod:`prehension.protocol.commands`; snapshots come out as :mod:`protocol` messages, so the
 server and the scenario runner publish or record them unchanged.
 
 Per hand: ``idle → reaching → closing → holding → releasing → idle``.
 
-* reaching: the arm follows a :class:`~server.motion.JointTrajectory` from its posture
+* reaching: the arm follows a :class:`~prehension.server.motion.JointTrajectory` from its posture
   at the command to the IK posture of the grasp frame while the fingers open to the
   strategy's preshape;
-* closing: when the reach ends, the multi-sensor closing (:func:`server.sensors.close_hands`)
+* closing: when the reach ends, the multi-sensor closing (:func:`prehension.server.sensors.closing.close_hands`)
   runs once against the world as it is then (objects, other actors' bodies as
   obstacles, other actors' sensors as static spheres); the fingers then move from the
   preshape to that closed posture over :data:`CLOSE_TIME`;
@@ -27,7 +27,7 @@ Postures are degrees in ``model.dof_names`` order.
 
 from __future__ import annotations
 
-from server.scene.actors import (
+from prehension.server.scene.actors import (
     EXCLUDED_SENSOR,
     PHASES,
     Actor,
@@ -39,7 +39,7 @@ from server.scene.actors import (
     head_mesh,
     palm_frustum_params,
 )
-from server.scene.core import (
+from prehension.server.scene.core import (
     APPROACH_DISTANCE,
     APPROACH_FRACTION,
     CLOSE_TIME,
@@ -50,7 +50,7 @@ from server.scene.core import (
     RELEASE_OPEN_FRACTION,
     Scene,
 )
-from server.model import PREFIX
+from prehension.kinematics.model import PREFIX
 
 __all__ = [
     "APPROACH_DISTANCE", "APPROACH_FRACTION", "CLOSE_TIME", "EXCLUDED_SENSOR", "GIVE_SHARE_TIME",

@@ -9,15 +9,15 @@ from typing import Any
 
 import numpy as np
 
-import protocol
-from server.errors import ServerError
-from server.grasp_frame import FrameSearch
-from server.ik import ArmIK
-from server.fk_kernel import actor_state
-from server.kinematics import Frames
-from server.model import PREFIX, SIDES, ActorModel
-from server.motion import JointTrajectory
-from server.objects import SolidObject, make_object
+from prehension import protocol
+from prehension.server.errors import ServerError
+from prehension.server.grasp.frame import FrameSearch
+from prehension.server.ik import ArmIK
+from prehension.server.kernels.fk import actor_state
+from prehension.kinematics.fk import Frames
+from prehension.kinematics.model import PREFIX, SIDES, ActorModel
+from prehension.server.motion import JointTrajectory
+from prehension.objects import SolidObject, make_object
 
 #: Palm-as-frustum radii over the half diagonal of the palm's length x thickness section:
 #: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
@@ -117,7 +117,7 @@ class Actor:
         self._local_centres = np.array([o.center for o in self._local_volumes])
         self._local_radii = np.array([o.bounding_radius for o in self._local_volumes])
         self.version = 0  # +1 at every posture change
-        self._live_tables: dict[str, Any] = {}  # side -> server.scene.live.LiveTables
+        self._live_tables: dict[str, Any] = {}  # side -> prehension.server.live.fingers.LiveTables
         self._posed = np.full(len(model.volumes), -1)  # posture version each volume object was posed at
         self.refresh()
 

@@ -11,22 +11,22 @@ from typing import Any, Callable
 
 import numpy as np
 
-import protocol
-from server import command_schema as cs
-from server.errors import ServerError
-from server.glove_mapping import check_values
-from server.grasp_decision import HandMeasures, decide
-from server.grasp_frame import GraspFrame, hand_shape
-from server.grasp_quality import grasp_quality
-from server.model import HAND_DOFS, PREFIX, SIDES, ActorModel, build_model
-from server.motion import JointTrajectory
-from server.objects import MeshObject, SolidObject, make_object
-from server.scene import live
-from server.scene.world import Near, WorldPack
-from server.scene.actors import Actor, BodyPart, SceneError, SceneEvent, base_pose, head_mesh, palm_frustum_params
-from server.proximity import sphere_query
-from server.sensors import ClosingHand, close_hands
-from server.strategies import STRATEGIES as _STRATEGIES, get_strategy, preshape
+from prehension import protocol
+from prehension.protocol import commands as cs
+from prehension.server.errors import ServerError
+from prehension.server.live.mapping import check_values
+from prehension.server.grasp.decision import HandMeasures, decide
+from prehension.server.grasp.frame import GraspFrame, hand_shape
+from prehension.server.grasp.quality import grasp_quality
+from prehension.kinematics.model import HAND_DOFS, PREFIX, SIDES, ActorModel, build_model
+from prehension.server.motion import JointTrajectory
+from prehension.objects import MeshObject, SolidObject, make_object
+from prehension.server.live import fingers as live
+from prehension.server.live.world import Near, WorldPack
+from prehension.server.scene.actors import Actor, BodyPart, SceneError, SceneEvent, base_pose, head_mesh, palm_frustum_params
+from prehension.server.sensors.proximity import sphere_query
+from prehension.server.sensors.closing import ClosingHand, close_hands
+from prehension.server.grasp.strategies import STRATEGIES as _STRATEGIES, get_strategy, preshape
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +39,7 @@ RELEASE_OPEN_FRACTION = 0.4
 APPROACH_DISTANCE = 0.03
 #: Fraction of the reach time spent on that final approach.
 APPROACH_FRACTION = 0.25
-#: Friction coefficient of the grasp quality (as server.grasping).
+#: Friction coefficient of the grasp quality (as prehension.server.grasp.pipeline).
 MU = 0.5
 #: Friction-cone edges of the scene's grasp quality: 4 instead of the default 8 keeps
 #: the 6-D hull of a two-hand wrap (40 contacts) near 0.1 s instead of 0.5 s; epsilon
@@ -159,7 +159,7 @@ class Scene:
     # -- public API -----------------------------------------------------------------------
 
     def apply(self, command: cs.Command) -> dict:
-        """Carry out one command (a :mod:`server.command_schema` value) now.
+        """Carry out one command (a :mod:`prehension.protocol.commands` value) now.
 
         Returns a plain result map; raises :class:`SceneError` (``unknown_actor``,
         ``unknown_object``, ``unreachable``, ``busy``, ``bad_request``). Nothing changes
@@ -208,7 +208,7 @@ class Scene:
         """Drive one hand live for one frame (a glove): arm IK toward ``hand_center_world``
         (4, 4) world pose of the hand-center frame, and the hand DOFs toward ``flexion``:
         a map of hand DOF names without side prefix (``index_fl1``) to degrees, or a
-        (23,) array in :data:`server.model.HAND_DOFS` order, or None to keep the fingers.
+        (23,) array in :data:`prehension.kinematics.model.HAND_DOFS` order, or None to keep the fingers.
 
         Fingers are blocked by contacts: each finger (and the thumb) moves toward its
         target only as far as none of its sensors goes into an object, another actor's
@@ -252,7 +252,7 @@ class Scene:
 
     def drive_glove(self, actor: str, side: str, values: np.ndarray, mapping) -> float:
         """One glove frame: :meth:`drive_hand` toward what ``mapping``
-        (a server.glove_mapping.GloveMapping) makes of the glove's 16 ``values``, the
+        (a prehension.server.live.mapping.GloveMapping) makes of the glove's 16 ``values``, the
         mapping compiled into the same call as the hand's frame
         (``live_kernel.glove_step``: the same posture as
         ``drive_hand(actor, side, *mapping.drive(values, base)[:2])``, tested).
@@ -278,7 +278,7 @@ class Scene:
         posture goal ``q_goal`` (None: a holding hand keeps its fingers), or toward what
         ``glove`` = (values, GloveMapping.kernel_tables, fingers) asks; returns the IK's
         position (m) and orientation (rad) errors and the glove's openness (NaN without)."""
-        # One compiled call (server/live_kernel.py live_step, glove_step): arm IK
+        # One compiled call (server/kernels/live.py live_step, glove_step): arm IK
         # (ArmIK.track), the actor's state, what is near the hand, the finger search, touching.
         self._pack.sync(self)
         masks = self._pack.use_masks(self, a, (side,), "")
@@ -994,7 +994,7 @@ class Scene:
         within reach of one of the hand centers (REACH_PER_L hand lengths, or less for a
         hand whose open extent is smaller; the closing itself then tests every sensor
         against what is kept). One compiled pass over the scene's packed arrays
-        (server/scene/world.py), whose cost follows what is near, not the scene's size."""
+        (server/live/world.py), whose cost follows what is near, not the scene's size."""
         self._pack.sync(self)
         L = a.model.hand_length
         return self._pack.near(self, a, sides, target, REACH_PER_L * L, REACH_MARGIN_PER_L * L)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import zmq
 
-import protocol
+from prehension import protocol
 from tests.conftest import ROOT, cli_env
 
 BENCH = ROOT / "benchmarks"
@@ -108,8 +108,8 @@ def test_generator_publishes_n_gloves_and_reports():
 
 
 def _posture(source):
-    from server.command_schema import parse_command
-    from server.scene import Scene
+    from prehension.protocol.commands import parse_command
+    from prehension.server.scene import Scene
 
     s = Scene(quality=False)
     s.apply(parse_command("add_actor", {"name": "a0"}))
@@ -129,8 +129,8 @@ def test_viewers_byte_test_agrees_with_decode():
 
 
 def test_scripted_scenario_is_valid():
-    from server.command_schema import Grasp, Release
-    from server.scenario_file import parse_scenario
+    from prehension.protocol.commands import Grasp, Release
+    from prehension.server.scenario.file import parse_scenario
 
     e2e = _load("e2e")
     sc = parse_scenario(e2e.scripted_scenario(4, 7.0), "e2e")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import protocol
-from clients.monitor import MonitorState
-from tests.clients.helpers import T0_NS, scene_message
+from prehension import protocol
+from prehension.clients.monitor import MonitorState
+from tests.support.clients import T0_NS, scene_message
 
 
 def posture(actor, seq, t_ns, source=None, phase="reaching"):

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from clients.errors import ClientError
-from clients.renderer import RenderOptions, render
-from clients.timeline import frame_times, load_timeline, parse_frames
-from tests.clients.helpers import write_recording
+from prehension.clients.errors import ClientError
+from prehension.clients.renderer import RenderOptions, render
+from prehension.clients.timeline import frame_times, load_timeline, parse_frames
+from tests.support.clients import write_recording
 
 
 @pytest.fixture(scope="module")

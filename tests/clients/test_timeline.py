@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import protocol
-from clients.errors import ExportError
-from protocol.recording import RecordingWriter
-from clients.timeline import frame_times, load_timeline
-from server.model import build_model
-from tests.clients.helpers import T0_NS, base_pose, model_message, posture_message
+from prehension import protocol
+from prehension.clients.errors import ExportError
+from prehension.protocol.recording import RecordingWriter
+from prehension.clients.timeline import frame_times, load_timeline
+from prehension.kinematics.model import build_model
+from tests.support.clients import T0_NS, base_pose, model_message, posture_message
 
 
 def test_postures_unlike_their_model_or_without_one_are_skipped(tmp_path):

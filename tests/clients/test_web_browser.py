@@ -166,7 +166,7 @@ def colour_mask(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> np
 @pytest.fixture
 def live_viewer():
     """(browser, http_port, gateway process) with a synthetic stream published at 30 Hz."""
-    from clients.web.synthetic import publish
+    from prehension.clients.web.synthetic import publish
 
     server_port, http_port = free_port(), free_port()
     stop = threading.Event()
@@ -217,7 +217,7 @@ def test_page_draws_actors_and_objects_and_updates_live(live_viewer):
     assert ann_x + 100 < bob_x, (ann_x, bob_x)
     # Each spine (pelvis to neck, which the arms never move) is drawn where the
     # camera model puts it.
-    from clients.web.synthetic import SyntheticStream
+    from prehension.clients.web.synthetic import SyntheticStream
 
     stream = SyntheticStream()
     for posture, mask in zip(stream.postures(0.0), (ann, bob)):

@@ -70,7 +70,7 @@ def gateway():
 
 
 def run_publisher(server_port: int, **kwargs) -> tuple[threading.Thread, dict]:
-    from clients.web.synthetic import publish
+    from prehension.clients.web.synthetic import publish
 
     result: dict = {}
 
@@ -178,8 +178,8 @@ def test_bad_server_messages_are_counted_not_fatal(gateway):
     import zmq
     from websockets.asyncio.client import connect
 
-    import protocol
-    from clients.web.synthetic import SyntheticStream
+    from prehension import protocol
+    from prehension.clients.web.synthetic import SyntheticStream
 
     server_port, http_port, proc = gateway
     ctx = zmq.Context()

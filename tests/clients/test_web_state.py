@@ -11,11 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-import protocol
-from clients.web import state as web_state
-from clients.web.gateway import is_loopback, parse_http_address
-from clients.web.state import ClientSlots, LatestState, WebError, browser_json
-from clients.web.synthetic import SyntheticStream, yaw_pose
+from prehension import protocol
+from prehension.clients.web import state as web_state
+from prehension.clients.web.gateway import is_loopback, parse_http_address
+from prehension.clients.web.state import ClientSlots, LatestState, WebError, browser_json
+from prehension.clients.web.synthetic import SyntheticStream, yaw_pose
 from tests.conftest import ROOT, cli_env
 
 
@@ -192,7 +192,7 @@ def test_yaw_pose_turns_about_z():
 
 
 def test_importing_the_entry_module_stays_light():
-    code = ("import sys, argparse, clients.web as w; w.add_arguments(argparse.ArgumentParser()); "
+    code = ("import sys, argparse, prehension.clients.web as w; w.add_arguments(argparse.ArgumentParser()); "
             "print(sorted(m for m in ('numpy', 'zmq', 'websockets', 'protocol') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(),
                          cwd=ROOT, timeout=30)

@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from glove_daemon import CalibrationError, profiles
-from glove_daemon.calibration import (
+from prehension.glove_daemon import CalibrationError
+
+from prehension.glove_daemon import profiles
+from prehension.glove_daemon.calibration import (
     Calibration,
     PalmSample,
     angles_from_rotation,
@@ -17,7 +19,7 @@ from glove_daemon.calibration import (
     rotation_from_angles,
     rotation_from_quaternion,
 )
-from glove_daemon.device_bytes import angles_to_quaternion
+from prehension.glove_daemon.device_bytes import angles_to_quaternion
 
 
 def test_default_maps_full_raw_scale_to_0_90():

@@ -8,12 +8,13 @@ import time
 import numpy as np
 import pytest
 
-import protocol
-from glove_daemon import GloveDaemonError, profiles
-from glove_daemon.calibration import PalmSample, default_calibration
-from glove_daemon.daemon import GloveDaemon, check_bind
-from glove_daemon.drivers import Reading, open_driver
-from glove_daemon.spec import parse_spec
+from prehension import protocol
+from prehension.glove_daemon import GloveDaemonError
+from prehension.glove_daemon import profiles
+from prehension.glove_daemon.calibration import PalmSample, default_calibration
+from prehension.glove_daemon.daemon import GloveDaemon, check_bind
+from prehension.glove_daemon.drivers import Reading, open_driver
+from prehension.glove_daemon.spec import parse_spec
 
 
 def make(tracker: bool = False, record=None):

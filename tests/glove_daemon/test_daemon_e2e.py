@@ -18,12 +18,12 @@ import time
 import numpy as np
 import pytest
 
-from glove_daemon import device_bytes
-from glove_daemon.drivers import read_recording
-from glove_daemon.emulators import make_emulator
-from glove_daemon.motion import reach_grasp_release
+from prehension.glove_daemon import device_bytes
+from prehension.glove_daemon.drivers import read_recording
+from prehension.glove_daemon.emulators import make_emulator
+from prehension.glove_daemon.scripted import reach_grasp_release
 from tests.conftest import ROOT, cli_env
-from tests.glove_daemon.helpers import Daemon, Subscriber, align
+from tests.support.devices import Daemon, Subscriber, align
 
 pytestmark = pytest.mark.e2e
 
@@ -232,7 +232,7 @@ def test_record_then_replay_frame_for_frame(tmp_path, free_tcp_port):
 def test_lagging_subscriber_gets_the_newest_frames(free_tcp_port):
     import zmq
 
-    import protocol
+    from prehension import protocol
 
     with Daemon("--device", "sim:?rate=500", "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, \
             Subscriber(free_tcp_port) as sub:
@@ -263,9 +263,9 @@ def test_non_loopback_bind_refused_without_insecure(run_cli, free_tcp_port):
 
 
 def test_calibrate_command_writes_a_usable_file(tmp_path):
-    from glove_daemon import profiles
-    from glove_daemon.calibration import load_calibration
-    from glove_daemon.motion import HandPose
+    from prehension.glove_daemon import profiles
+    from prehension.glove_daemon.calibration import load_calibration
+    from prehension.glove_daemon.scripted import HandPose
 
     out = tmp_path / "cal.toml"
     open_pose = HandPose(np.full(10, 0.1), np.zeros(3), np.zeros(3))
@@ -363,9 +363,9 @@ def test_garbage_on_the_line_is_counted_and_never_published(free_tcp_port):
 
 
 def test_calibrate_prompts_and_waits_for_enter(tmp_path):
-    from glove_daemon import profiles
-    from glove_daemon.calibration import load_calibration
-    from glove_daemon.motion import HandPose
+    from prehension.glove_daemon import profiles
+    from prehension.glove_daemon.calibration import load_calibration
+    from prehension.glove_daemon.scripted import HandPose
 
     out = tmp_path / "cal.toml"
     open_pose = HandPose(np.full(10, 0.2), np.zeros(3), np.zeros(3))

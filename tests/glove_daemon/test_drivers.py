@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from glove_daemon import DeviceUnavailable, RecordingError
-from glove_daemon.drivers import open_driver, read_recording
-from glove_daemon.emulators import make_emulator
-from glove_daemon.spec import parse_spec
-from tests.glove_daemon.helpers import align
+from prehension.glove_daemon import DeviceUnavailable, RecordingError
+from prehension.glove_daemon.drivers import open_driver, read_recording
+from prehension.glove_daemon.emulators import make_emulator
+from prehension.glove_daemon.spec import parse_spec
+from tests.support.devices import align
 
 
 def read_for(driver, seconds: float, limit: int = 10_000):
@@ -127,7 +127,7 @@ def test_sim_plays_the_script_at_its_rate():
         got += driver.read()
     elapsed = time.monotonic() - t0
     assert 0.15 < elapsed < 2.0
-    from glove_daemon.motion import reach_grasp_release
+    from prehension.glove_daemon.scripted import reach_grasp_release
     for k, r in enumerate(got):
         pose = reach_grasp_release(k / 200, 1.0)
         assert np.allclose(r.channels, pose.flexion * 1000)

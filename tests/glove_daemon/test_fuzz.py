@@ -9,8 +9,8 @@ import struct
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from glove_daemon import device_bytes
-from glove_daemon.packetizers import (
+from prehension.glove_daemon import device_bytes
+from prehension.glove_daemon.packetizers import (
     CyberGlovePacketizer,
     FastrakPacketizer,
     FiveDT5Packetizer,

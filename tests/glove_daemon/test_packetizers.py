@@ -7,8 +7,8 @@ import struct
 
 import pytest
 
-from glove_daemon import device_bytes
-from glove_daemon.packetizers import (
+from prehension.glove_daemon import device_bytes
+from prehension.glove_daemon.packetizers import (
     CyberGlovePacketizer,
     FastrakPacketizer,
     FiveDT5Packetizer,

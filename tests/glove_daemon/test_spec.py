@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from glove_daemon import SpecError
-from glove_daemon.drivers import open_driver
-from glove_daemon.spec import parse_spec
+from prehension.glove_daemon import SpecError
+from prehension.glove_daemon.drivers import open_driver
+from prehension.glove_daemon.spec import parse_spec
 
 
 def test_parse_serial_spec_with_options():

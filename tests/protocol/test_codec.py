@@ -8,9 +8,9 @@ import msgpack
 import numpy as np
 import pytest
 
-import protocol
-from protocol.codec import pack_map
-from tests.protocol import samples
+from prehension import protocol
+from prehension.protocol.codec import pack_map
+from tests.support import samples
 
 HAND_FRAMES = protocol.encode(samples.hand())
 

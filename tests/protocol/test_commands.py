@@ -1,152 +1,376 @@
-"""The command channel: Request/Reply round trips, envelope checks, error replies."""
-
 from __future__ import annotations
 
-import json
+import math
 
-import msgpack
 import pytest
 
-import protocol
-from protocol.codec import pack_map
+from prehension.protocol.commands import (
+    COMMANDS,
+    IDENTITY_POSE,
+    AddActor,
+    AddObject,
+    CommandError,
+    Grasp,
+    Handshake,
+    RunScenario,
+    command_catalog,
+    object_params,
+    parse_command,
+    parse_request,
+    pose_from_position_rpy,
+)
+from prehension.server.errors import ServerError
+
+ROT_Z90 = [[0.0, -1.0, 0.0, 0.5], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0]]
+SCENARIO = """
+[[actors]]
+name = "alice"
+
+[[objects]]
+name = "ball"
+shape = "sphere"
+params = { radius = 0.05 }
+
+[[timeline]]
+at = 1
+cmd = "grasp"
+actor = "alice"
+object = "ball"
+"""
+
+# One minimal valid argument map per command; the test below checks the list is complete.
+VALID: dict[str, dict] = {
+    "ping": {},
+    "describe": {},
+    "add_actor": {"name": "alice"},
+    "remove_actor": {"name": "alice"},
+    "add_object": {"name": "cube", "shape": "cube", "params": {"size": 0.1}},
+    "remove_object": {"name": "cube"},
+    "move_object": {"name": "cube", "pose": ROT_Z90},
+    "grasp": {"actor": "alice", "object": "cube"},
+    "release": {"actor": "alice"},
+    "give": {"from": "alice", "to": "bob", "object": "cube"},
+    "handshake": {"actors": ["alice", "bob"]},
+    "attach_glove": {"actor": "alice", "side": "right", "glove": "right"},
+    "detach_glove": {"actor": "alice"},
+    "run_scenario": {"scenario": SCENARIO},
+    "reset": {},
+    "stats": {},
+}
+
+# Field -> bad value, per command: every one must be a bad_request naming the field.
+INVALID: list[tuple[str, dict, str]] = [
+    ("add_actor", {}, "name"),
+    ("add_actor", {"name": ""}, "name"),
+    ("add_actor", {"name": "a/b"}, "name"),
+    ("add_actor", {"name": "x" * 65}, "name"),
+    ("add_actor", {"name": 3}, "name"),
+    ("add_actor", {"name": "a", "position": [0, 0]}, "position"),
+    ("add_actor", {"name": "a", "position": [0, 0, "1"]}, "position[2]"),
+    ("add_actor", {"name": "a", "position": [0, 0, math.nan]}, "position[2]"),
+    ("add_actor", {"name": "a", "yaw": math.inf}, "yaw"),
+    ("add_actor", {"name": "a", "yaw": True}, "yaw"),
+    ("add_actor", {"name": "a", "height": 0}, "height"),
+    ("add_actor", {"name": "a", "hand_length": -0.1}, "hand_length"),
+    ("add_actor", {"name": "a", "height": 1.0, "hand_length": 0.6}, "hand_length"),
+    ("remove_actor", {}, "name"),
+    ("add_object", {"name": "c", "params": {"size": 1}}, "shape"),
+    ("add_object", {"name": "c", "shape": "torus", "params": {}}, "shape"),
+    ("add_object", {"name": "c", "shape": "cube"}, "params"),
+    ("add_object", {"name": "c", "shape": "cube", "params": [1]}, "params"),
+    ("add_object", {"name": "c", "shape": "cube", "params": {"size": -1}}, "params.size"),
+    ("add_object", {"name": "c", "shape": "cube", "params": {}}, "params.size"),
+    ("add_object", {"name": "c", "shape": "box", "params": {"extents": [1, 2]}}, "params.extents"),
+    ("add_object", {"name": "c", "shape": "box", "params": {"extents": [1, 0, 2]}}, "params.extents[1]"),
+    ("add_object", {"name": "c", "shape": "sphere", "params": {"radius": "big"}}, "params.radius"),
+    ("add_object", {"name": "c", "shape": "cylinder", "params": {"radius": 0.1}}, "params.height"),
+    ("add_object", {"name": "c", "shape": "frustum", "params": {"bottom_radius": 0.1, "top_radius": -0.1, "height": 1}},
+     "params.top_radius"),
+    ("add_object", {"name": "c", "shape": "frustum", "params": {"bottom_radius": 0, "top_radius": 0, "height": 1}},
+     "params.bottom_radius"),
+    ("add_object", {"name": "c", "shape": "mesh", "params": {}}, "params.path"),
+    ("add_object", {"name": "c", "shape": "mesh", "params": {"path": ""}}, "params.path"),
+    ("add_object", {"name": "c", "shape": "mesh", "params": {"path": "a.obj", "vertices": []}}, "params.path"),
+    ("add_object", {"name": "c", "shape": "mesh", "params": {"vertices": [[0, 0, 0]] * 3}}, "params.faces"),
+    ("add_object", {"name": "c", "shape": "mesh", "params": {"vertices": [[0, 0, 0]] * 2, "faces": [[0, 1, 1]]}},
+     "params.vertices"),
+    ("add_object", {"name": "c", "shape": "mesh", "params": {"vertices": [[0, 0, 0]] * 3, "faces": [[0, 1, 3]]}},
+     "params.faces[0][2]"),
+    ("add_object", {"name": "c", "shape": "mesh", "params": {"vertices": [[0, 0, 0]] * 3, "faces": [[0, 1.5, 2]]}},
+     "params.faces[0][1]"),
+    ("add_object", {"name": "c", "shape": "mesh", "params": {"vertices": [[0, 0, 0]] * 3, "faces": []}},
+     "params.faces"),
+    ("add_object", {"name": "c", "shape": "composite", "params": {"parts": []}}, "params.parts"),
+    ("add_object", {"name": "c", "shape": "composite", "params": {"parts": [{"shape": "cube"}]}},
+     "params.parts[0].params"),
+    ("add_object", {"name": "c", "shape": "composite",
+                    "params": {"parts": [{"shape": "cube", "params": {"size": 1}},
+                                         {"shape": "sphere", "params": {"radius": 0}}]}},
+     "params.parts[1].params.radius"),
+    ("add_object", {"name": "c", "shape": "composite",
+                    "params": {"parts": [{"shape": "cube", "params": {"size": 1}, "pose": [[2, 0, 0, 0]] * 4}]}},
+     "params.parts[0].pose"),
+    ("add_object", {"name": "c", "shape": "cube", "params": {"size": 1}, "pose": ROT_Z90, "position": [0, 0, 0]},
+     "pose"),
+    ("add_object", {"name": "c", "shape": "cube", "params": {"size": 1}, "pose": [[1, 0, 0, 0]] * 3}, "pose"),
+    ("add_object", {"name": "c", "shape": "cube", "params": {"size": 1},
+                    "pose": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]]}, "pose"),
+    ("add_object", {"name": "c", "shape": "cube", "params": {"size": 1},
+                    "pose": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]]}, "pose"),  # a reflection
+    ("add_object", {"name": "c", "shape": "cube", "params": {"size": 1},
+                    "pose": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}, "pose"),  # a scale
+    ("add_object", {"name": "c", "shape": "cube", "params": {"size": 1}, "rpy": [0, 0]}, "rpy"),
+    ("remove_object", {"name": None}, "name"),
+    ("move_object", {"name": "c"}, "pose"),
+    ("move_object", {"name": "c", "position": "here"}, "position"),
+    ("grasp", {"object": "c"}, "actor"),
+    ("grasp", {"actor": "a"}, "object"),
+    ("grasp", {"actor": "a", "object": "c", "hands": "three"}, "hands"),
+    ("grasp", {"actor": "a", "object": "c", "strategy": "power"}, "strategy"),
+    ("grasp", {"actor": "a", "object": "c", "duration": 0}, "duration"),
+    ("grasp", {"actor": "a", "object": "c", "duration": -1}, "duration"),
+    ("grasp", {"actor": "a", "object": "c", "duration": 1e6}, "duration"),
+    ("grasp", {"actor": "a", "object": "c", "profile": "cubic"}, "profile"),
+    ("grasp", {"actor": "a", "object": "c", "n": 0}, "n"),
+    ("grasp", {"actor": "a", "object": "c", "n": 2.5}, "n"),
+    ("grasp", {"actor": "a", "object": "c", "n": 21}, "n"),
+    ("grasp", {"actor": "a", "object": "c", "wait": "yes"}, "wait"),
+    ("grasp", {"actor": "a", "object": "c", "wait": 1}, "wait"),
+    ("release", {}, "actor"),
+    ("release", {"actor": "a", "hands": "auto", "object": 5}, "object"),
+    ("release", {"actor": "a", "duration": "1"}, "duration"),
+    ("give", {"to": "b", "object": "c"}, "from"),
+    ("give", {"from": "a", "object": "c"}, "to"),
+    ("give", {"from": "a", "to": "b"}, "object"),
+    ("give", {"from": "a", "to": "a", "object": "c"}, "to"),
+    ("give", {"from": "a", "to": "b", "object": "c", "strategy": "grab"}, "strategy"),
+    ("handshake", {}, "actors"),
+    ("handshake", {"actors": ["a"]}, "actors"),
+    ("handshake", {"actors": ["a", "a"]}, "actors"),
+    ("handshake", {"actors": "a,b"}, "actors"),
+    ("handshake", {"actors": ["a", 2]}, "actors[1]"),
+    ("handshake", {"actors": ["a", "b"], "side": "middle"}, "side"),
+    ("attach_glove", {"side": "right", "glove": "g"}, "actor"),
+    ("attach_glove", {"actor": "a", "glove": "g"}, "side"),
+    ("attach_glove", {"actor": "a", "side": "right"}, "glove"),
+    ("attach_glove", {"actor": "a", "side": "right", "glove": "g", "endpoint": "127.0.0.1:7301"}, "endpoint"),
+    ("attach_glove", {"actor": "a", "side": "right", "glove": "g", "endpoint": "tcp://127.0.0.1"}, "endpoint"),
+    ("attach_glove", {"actor": "a", "side": "right", "glove": "g", "endpoint": "tcp://127.0.0.1:70000"}, "endpoint"),
+    ("detach_glove", {}, "actor"),
+    ("detach_glove", {"actor": "a", "side": "up"}, "side"),
+    ("run_scenario", {}, "scenario"),
+    ("run_scenario", {"scenario": 7}, "scenario"),
+    ("run_scenario", {"scenario": "[[timeline]]\nat = 1\ncmd = 'frobnicate'\n"}, "scenario"),
+]
 
 
-def test_request_round_trip_with_args_at_top_level():
-    req = protocol.Request("c-1", "add_actor", {"name": "ann", "position": [0, 1, 0],
-                                                 "yaw": 90.0, "height": 1.7})
-    payload = protocol.encode_request(req)
-    assert type(payload) is bytes
-    wire = msgpack.unpackb(payload)
-    assert wire == {"v": 1, "type": "request", "id": "c-1", "cmd": "add_actor", "name": "ann",
-                    "position": [0, 1, 0], "yaw": 90.0, "height": 1.7}
-    back = protocol.decode_request(payload)
-    assert back == req and back.args["position"] == (0, 1, 0)
+def test_valid_table_covers_every_command():
+    assert set(VALID) == set(COMMANDS)
+    assert list(COMMANDS)[:3] == ["ping", "describe", "add_actor"]
 
 
-def test_request_without_type_is_accepted():
-    # DESIGN.md's example request has no "type"; hand-written clients may omit it.
-    back = protocol.decode_request(pack_map({"v": 1, "id": 3, "cmd": "ping"}))
-    assert back == protocol.Request(3, "ping") and back.args == {}
+@pytest.mark.parametrize("cmd", sorted(VALID))
+def test_every_command_parses_and_round_trips(cmd):
+    command = parse_command(cmd, VALID[cmd])
+    assert type(command) is COMMANDS[cmd] and command.cmd == cmd
+    args = command.to_args()
+    again = parse_command(cmd, args, strict=True)
+    assert again == command
+    assert again.to_args() == args
+    request = command.to_request(request_id=42)
+    assert request["v"] == 1 and request["id"] == 42 and request["cmd"] == cmd
+    assert parse_request(request) == command
 
 
-def test_request_ids_of_any_small_type():
-    for req_id in (None, 0, 2**63, "abc", b"\x00", [1, "x"], {"k": 1}, 1.5):
-        back = protocol.decode_request(protocol.encode_request(protocol.Request(req_id, "ping")))
-        expected = tuple(req_id) if isinstance(req_id, list) else req_id
-        assert back.id == expected
+@pytest.mark.parametrize("cmd,args,field", INVALID, ids=[f"{c}-{f}-{i}" for i, (c, _, f) in enumerate(INVALID)])
+def test_invalid_fields_are_bad_requests_naming_the_field(cmd, args, field):
+    with pytest.raises(CommandError) as info:
+        parse_command(cmd, args)
+    err = info.value
+    assert isinstance(err, ServerError)
+    assert err.code == "bad_request"
+    assert err.message.startswith(f"{cmd}: field '{field}' "), err.message
+    assert err.to_error() == {"code": "bad_request", "message": err.message}
+    assert "\n" not in err.message.split(": field", 1)[0]
 
 
-def test_request_args_are_read_only():
-    req = protocol.decode_request(protocol.encode_request(
-        protocol.Request(1, "grasp", {"actor": "ann", "object": "cup"})))
+def test_defaults_a_user_expects():
+    g = parse_command("grasp", {"actor": "alice", "object": "cube"})
+    assert g == Grasp("alice", "cube", hands="auto", strategy="auto", duration=1.0, profile="poly", n=1, wait=False)
+    a = parse_command("add_actor", {"name": "alice"})
+    assert a == AddActor("alice", (0.0, 0.0, 0.0), 0.0, 1.75, None)
+    r = parse_command("release", {"actor": "alice"})
+    assert (r.object, r.hands, r.duration, r.wait) == (None, "auto", 0.5, False)
+    h = parse_command("handshake", {"actors": ["a", "b"]})
+    assert h == Handshake(("a", "b"), side="right")
+    o = parse_command("add_object", VALID["add_object"])
+    assert o.pose == IDENTITY_POSE
+    d = parse_command("detach_glove", {"actor": "a"})
+    assert d.side is None and "side" not in d.to_args()
+
+
+def test_normalisation():
+    g = parse_command("grasp", {"actor": "a", "object": "c", "n": 3.0, "duration": 2, "hands": "both",
+                                "strategy": "wrap", "profile": "minjerk", "wait": True})
+    assert g.n == 3 and isinstance(g.n, int) and g.duration == 2.0 and isinstance(g.duration, float)
+    a = parse_command("add_actor", {"name": "bob", "position": (1, 2, 0), "yaw": 180, "height": 1.6,
+                                    "hand_length": 0.18})
+    assert a.position == (1.0, 2.0, 0.0) and a.yaw_deg == 180.0 and a.hand_length == 0.18
+    assert a.to_args() == {"name": "bob", "position": [1.0, 2.0, 0.0], "yaw": 180.0, "height": 1.6,
+                           "hand_length": 0.18}
+
+
+def test_frozen():
+    g = parse_command("grasp", VALID["grasp"])
+    with pytest.raises(AttributeError):
+        g.duration = 3.0  # type: ignore[misc]
+    o = parse_command("add_object", VALID["add_object"])
     with pytest.raises(TypeError):
-        req.args["actor"] = "bob"
-    assert json.loads(json.dumps(req.args)) == {"actor": "ann", "object": "cup"}
+        o.params["size"] = 3.0  # type: ignore[index]
 
 
-@pytest.mark.parametrize("wire,field,reason", [
-    ({"v": 1, "cmd": "ping"}, "id", "missing_key"),
-    ({"v": 1, "id": 1}, "cmd", "missing_key"),
-    ({"v": 1, "id": 1, "cmd": 5}, "cmd", "wrong_type"),
-    ({"v": 1, "id": 1, "cmd": ""}, "cmd", "bad_name"),
-    ({"v": 1, "id": 1, "cmd": "x" * 65}, "cmd", "bad_name"),
-    ({"id": 1, "cmd": "ping"}, "v", "missing_key"),
-    ({"v": "1", "id": 1, "cmd": "ping"}, "v", "wrong_type"),
-    ({"v": 1, "type": "reply", "id": 1, "cmd": "ping"}, "type", "unknown_type"),
-    ({"v": 1, "id": float("nan"), "cmd": "ping"}, "id", "non_finite"),
-    ({"v": 1, "id": 1, "cmd": "move_object", "pose": [[float("inf")]]}, "args.pose[0][0]",
-     "non_finite"),
-])
-def test_request_envelope_rejections(wire, field, reason):
-    with pytest.raises(protocol.ValidationError) as info:
-        protocol.decode_request(pack_map(wire))
-    assert (info.value.field, info.value.reason, info.value.code) == (field, reason, "bad_request")
+def test_unknown_command_and_bad_envelopes():
+    with pytest.raises(CommandError) as info:
+        parse_command("frobnicate", {})
+    assert info.value.code == "unknown_command" and "frobnicate" in info.value.message
+    for cmd, args in ((None, {}), (3, {}), ("grasp", [1, 2]), ("ping", {1: 2})):
+        with pytest.raises(CommandError) as info:
+            parse_command(cmd, args)
+        assert info.value.code == "bad_request"
+    with pytest.raises(CommandError):
+        parse_request({"v": 1, "id": 1})
+    with pytest.raises(CommandError):
+        parse_request(["ping"])  # type: ignore[arg-type]
+    assert parse_command("ping", None).cmd == "ping"
 
 
-def test_failed_request_carries_its_id_for_the_error_reply():
-    with pytest.raises(protocol.ProtocolError) as info:
-        protocol.decode_request(pack_map({"v": 1, "id": "abc", "cmd": 3}))
-    assert info.value.request_id == "abc"
-    reply = protocol.Reply.from_error(info.value.request_id, info.value)
-    assert reply.error.code == "bad_request" and "cmd" in reply.error.message
-    back = protocol.decode_reply(protocol.encode_reply(reply))
-    assert back.id == "abc" and not back.ok
+def test_unknown_keys_ignored_unless_strict():
+    args = {"v": 1, "id": "x", "cmd": "grasp", "actor": "a", "object": "c", "colour": "red"}
+    assert parse_command("grasp", args).actor == "a"
+    with pytest.raises(CommandError, match="grasp: field 'colour' unknown field"):
+        parse_command("grasp", args, strict=True)
+    params = {"size": 0.2, "mass": 1}
+    assert dict(parse_command("add_object", {"name": "c", "shape": "cube", "params": params}).params) == {"size": 0.2}
+    with pytest.raises(CommandError, match="params.mass"):
+        parse_command("add_object", {"name": "c", "shape": "cube", "params": params}, strict=True)
 
 
-def test_unsupported_version_reply():
-    with pytest.raises(protocol.UnsupportedVersion) as info:
-        protocol.decode_request(pack_map({"v": 9, "id": 4, "cmd": "ping"}))
-    assert info.value.request_id == 4
-    reply = protocol.Reply.from_error(4, info.value)
-    assert reply.error.code == "unsupported_version"
+def test_null_counts_as_absent():
+    g = parse_command("grasp", {"actor": "a", "object": "c", "duration": None})
+    assert g.duration == 1.0
 
 
-def test_undecodable_request_has_no_id():
-    with pytest.raises(protocol.DecodeError) as info:
-        protocol.decode_request(b"\xc1garbage")
-    assert info.value.request_id is None
+def test_pose_forms():
+    o = parse_command("add_object", {**VALID["add_object"], "pose": ROT_Z90})
+    assert o.pose == tuple(tuple(row) for row in ROT_Z90)
+    p = parse_command("add_object", {**VALID["add_object"], "position": [0.5, 0, 1], "rpy": [0, 0, 90]})
+    for row, expected in zip(p.pose, ROT_Z90):
+        assert row == pytest.approx(expected, abs=1e-12)
+    only_position = parse_command("move_object", {"name": "c", "position": [1, 2, 3]})
+    assert [row[3] for row in only_position.pose[:3]] == [1.0, 2.0, 3.0]
+    assert parse_command("move_object", only_position.to_args()) == only_position
 
 
-def test_too_deep_args_are_rejected():
-    deep: object = 0
-    for _ in range(protocol.MAX_DEPTH):
-        deep = {"d": deep}
-    with pytest.raises(protocol.ValidationError) as info:
-        protocol.decode_request(pack_map({"v": 1, "id": 1, "cmd": "x", "deep": deep}))
-    assert info.value.reason == "too_deep"
+def test_hand_written_pose_is_reorthonormalised():
+    c = 0.7071  # 4-decimal cos 45°
+    pose = [[c, -c, 0, 0], [c, c, 0, 0], [0, 0, 1, 0.8], [0, 0, 0, 1]]
+    o = parse_command("move_object", {"name": "c", "pose": pose})
+    r = [row[:3] for row in o.pose[:3]]
+    for i in range(3):
+        for j in range(3):
+            dot = sum(r[i][k] * r[j][k] for k in range(3))
+            assert dot == pytest.approx(1.0 if i == j else 0.0, abs=1e-12)
+    assert r[0][0] == pytest.approx(math.sqrt(0.5), abs=1e-9)
+    assert o.pose[2][3] == 0.8
 
 
-def test_reserved_keys_cannot_be_args():
-    for key in ("v", "type", "id", "cmd"):
-        with pytest.raises(protocol.ValidationError):
-            protocol.Request(1, "ping", {key: 1})
+def test_rpy_convention_is_z_y_x():
+    pose = pose_from_position_rpy((0, 0, 0), (90, 0, 0))  # roll about X: Y goes to Z
+    assert [pose[i][1] for i in range(3)] == pytest.approx([0, 0, 1], abs=1e-12)
+    pose = pose_from_position_rpy((0, 0, 0), (0, 90, 0))  # pitch about Y: Z goes to X
+    assert [pose[i][2] for i in range(3)] == pytest.approx([1, 0, 0], abs=1e-12)
 
 
-def test_reply_round_trips():
-    ok = protocol.Reply.success(7, {"decision": {"type": "wrap", "hands": ["right"]}})
-    payload = protocol.encode_reply(ok)
-    assert msgpack.unpackb(payload) == {"v": 1, "type": "reply", "id": 7, "ok": True,
-                                        "result": {"decision": {"type": "wrap",
-                                                                "hands": ["right"]}}}
-    assert protocol.decode_reply(payload) == ok
-    bad = protocol.Reply.failure(7, "unknown_actor", "no actor 'zed'")
-    payload = protocol.encode_reply(bad)
-    assert msgpack.unpackb(payload) == {"v": 1, "type": "reply", "id": 7, "ok": False,
-                                        "error": {"code": "unknown_actor",
-                                                  "message": "no actor 'zed'"}}
-    assert protocol.decode_reply(payload) == bad
-    assert protocol.Reply.success(1).result == {}
+def test_every_shape_params():
+    cases = {
+        "cube": {"size": 0.1},
+        "box": {"extents": [0.1, 0.2, 0.3]},
+        "sphere": {"radius": 0.05},
+        "cylinder": {"radius": 0.03, "height": 0.2},
+        "frustum": {"bottom_radius": 0.1, "top_radius": 0.0, "height": 0.3},
+        "mesh": {"path": "examples/head.obj"},
+    }
+    for shape, params in cases.items():
+        assert AddObject.from_args({"name": "o", "shape": shape, "params": params}).shape == shape
+    mesh = object_params("mesh", {"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                                  "faces": [[0, 1, 2], [0, 1, 3], [0.0, 2, 3], [1, 2, 3]]})
+    assert mesh["faces"][2] == (0, 2, 3) and mesh["vertices"][1] == (1.0, 0.0, 0.0)
+    nested = {"parts": [{"shape": "cylinder", "params": {"radius": 0.05, "height": 0.3}},
+                        {"shape": "composite", "position": [0, 0, 0.2],
+                         "params": {"parts": [{"shape": "sphere", "params": {"radius": 0.1}}]}}]}
+    out = object_params("composite", nested)
+    assert out["parts"][0]["pose"] == IDENTITY_POSE
+    assert out["parts"][1]["params"]["parts"][0]["params"]["radius"] == 0.1
+    assert out["parts"][1]["pose"][2][3] == 0.2
 
 
-@pytest.mark.parametrize("wire,field", [
-    ({"v": 1, "id": 1, "ok": True}, "result"),
-    ({"v": 1, "id": 1, "ok": 1, "result": {}}, "ok"),
-    ({"v": 1, "id": 1, "ok": True, "result": [1]}, "result"),
-    ({"v": 1, "id": 1, "ok": True, "result": {"x": float("nan")}}, "result.x"),
-    ({"v": 1, "id": 1, "ok": False}, "error"),
-    ({"v": 1, "id": 1, "ok": False, "error": "busy"}, "error"),
-    ({"v": 1, "id": 1, "ok": False, "error": {"code": "busy"}}, "error.message"),
-    ({"v": 1, "id": 1, "ok": False, "error": {"code": 1, "message": "m"}}, "error.code"),
-    ({"v": 1, "ok": True, "result": {}}, "id"),
-    ({"v": 1, "type": "request", "id": 1, "ok": True, "result": {}}, "type"),
-])
-def test_reply_rejections(wire, field):
-    with pytest.raises(protocol.ValidationError) as info:
-        protocol.decode_reply(pack_map(wire))
-    assert info.value.field == field
+def test_composite_depth_is_limited():
+    params: dict = {"shape": "sphere", "params": {"radius": 0.1}}
+    for _ in range(9):
+        params = {"shape": "composite", "params": {"parts": [params]}}
+    with pytest.raises(CommandError, match="nest at most"):
+        object_params(params["shape"], params["params"])
 
 
-def test_reply_constructor_consistency():
-    with pytest.raises(protocol.ValidationError):
-        protocol.Reply(1, True, {}, protocol.ErrorInfo("busy", "x"))
-    with pytest.raises(protocol.ValidationError):
-        protocol.Reply(1, False, {"a": 1})
-    with pytest.raises(protocol.ValidationError):
-        protocol.Reply(1, False)
+def test_run_scenario_is_validated_with_file_and_line():
+    command = parse_command("run_scenario", {"scenario": SCENARIO, "filename": "demo.toml"})
+    assert isinstance(command, RunScenario)
+    assert command.parsed.timeline[0][1].cmd == "grasp"
+    assert command.to_args() == {"scenario": SCENARIO, "filename": "demo.toml"}
+    bad = SCENARIO.replace('object = "ball"', 'object = "bat"')
+    with pytest.raises(CommandError) as info:
+        parse_command("run_scenario", {"scenario": bad, "filename": "demo.toml"})
+    assert info.value.code == "bad_request"
+    assert "demo.toml:14: " in info.value.message and "unknown object 'bat'" in info.value.message
 
 
-def test_command_payload_limit():
-    big = protocol.encode_request(protocol.Request(1, "run_scenario", {"text": "x" * 5000}))
-    with pytest.raises(protocol.MessageTooLarge):
-        protocol.decode_request(big, max_size=4096)
-    assert protocol.decode_request(big, max_size=len(big)).args["text"] == "x" * 5000
+def test_catalog_lists_every_field_and_docs_mention_them():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "commands.md").read_text()
+    catalog = command_catalog()
+    assert [c["cmd"] for c in catalog] == list(COMMANDS)
+    for entry in catalog:
+        assert f"`{entry['cmd']}`" in doc, entry["cmd"]
+        for f in entry["fields"]:
+            assert f"`{f['key']}`" in doc, (entry["cmd"], f["key"])
+            assert f["required"] == ("default" not in f)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+names = st.from_regex(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,20}", fullmatch=True)
+
+
+@settings(max_examples=80, deadline=None)
+@given(actor=names, obj=names, hands=st.sampled_from(["auto", "left", "right", "both"]),
+       strategy=st.sampled_from(["auto", "pinch", "tripod", "lateral", "wrap", "disk"]),
+       duration=st.floats(1e-3, 3600), profile=st.sampled_from(["poly", "linear", "minjerk"]),
+       n=st.integers(1, 20), wait=st.booleans())
+def test_property_grasp_round_trip(actor, obj, hands, strategy, duration, profile, n, wait):
+    args = dict(actor=actor, object=obj, hands=hands, strategy=strategy, duration=duration,
+                profile=profile, n=n, wait=wait)
+    command = parse_command("grasp", args)
+    assert command.to_args() == args
+    assert parse_command("grasp", command.to_args(), strict=True) == command
+
+
+@settings(max_examples=80, deadline=None)
+@given(position=st.tuples(*[st.floats(-10, 10)] * 3), rpy=st.tuples(*[st.floats(-360, 360)] * 3))
+def test_property_rpy_poses_are_rigid_and_stable(position, rpy):
+    command = parse_command("move_object", {"name": "o", "position": list(position), "rpy": list(rpy)})
+    r = [row[:3] for row in command.pose[:3]]
+    for i in range(3):
+        for j in range(3):
+            assert sum(r[i][k] * r[j][k] for k in range(3)) == pytest.approx(1.0 if i == j else 0.0, abs=1e-9)
+    assert parse_command("move_object", command.to_args()) == command

@@ -14,9 +14,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import protocol
-from protocol.codec import pack_map
-from tests.protocol import samples
+from prehension import protocol
+from prehension.protocol.codec import pack_map
+from tests.support import samples
 
 FUZZ = settings(max_examples=300, deadline=1000,
                 suppress_health_check=[HealthCheck.too_slow])

@@ -11,8 +11,8 @@ import struct
 
 import numpy as np
 
-import protocol
-from tests.protocol import samples
+from prehension import protocol
+from tests.support import samples
 
 
 def s(text: str) -> bytes:

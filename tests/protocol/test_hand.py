@@ -6,8 +6,8 @@ import msgpack
 import numpy as np
 import pytest
 
-import protocol
-from protocol.codec import pack_map
+from prehension import protocol
+from prehension.protocol.codec import pack_map
 
 
 def make_hand(**overrides):

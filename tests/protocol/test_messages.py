@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-import protocol
-from protocol.codec import pack_map
-from tests.protocol import samples
+from prehension import protocol
+from prehension.protocol.codec import pack_map
+from tests.support import samples
 
 
 def redecode(msg, **changes):

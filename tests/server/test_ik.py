@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from server.ik import ArmIK, IKError, arm_chain, pose_from
-from server.kinematics import hand_center_pose
-from server.model import build_model
-from server.spatial import rotation_angle_deg
+from prehension.server.ik import ArmIK, IKError, arm_chain, pose_from
+from prehension.kinematics.fk import hand_center_pose
+from prehension.kinematics.model import build_model
+from prehension.kinematics.spatial import rotation_angle_deg
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from server.errors import ServerError
-from server.motion import (
+from prehension.server.errors import ServerError
+from prehension.server.motion import (
     PROFILES,
     JointTrajectory,
     MotionError,

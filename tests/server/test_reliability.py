@@ -12,7 +12,7 @@ import msgpack
 import pytest
 import zmq
 
-import protocol
+from prehension import protocol
 from tests.conftest import CommandClient, free_ports as _ports, start_cli as _start, stop_process as _stop
 
 pytestmark = pytest.mark.e2e

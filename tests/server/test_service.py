@@ -11,7 +11,7 @@ import msgpack
 import pytest
 import zmq
 
-import protocol
+from prehension import protocol
 from tests.conftest import ROOT, CommandClient as Client, cli_env, free_ports
 
 pytestmark = pytest.mark.e2e

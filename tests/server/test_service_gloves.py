@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import zmq
 
-import protocol
-from server.service import POSTURE_EVERY_S, MotionServer
+from prehension import protocol
+from prehension.server.service import POSTURE_EVERY_S, MotionServer
 
 
 def _recv_all(sub, seconds=0.5):
@@ -166,10 +166,18 @@ def test_warm_up_compiles_every_kernel_a_real_glove_frame_runs():
     (seconds, glove frames waiting)."""
     from numba.core.registry import CPUDispatcher
 
-    from server import fk_kernel, hand_kernel, ik_kernel, live_kernel, primitive_kernel
-    from server.command_schema import parse_command
-    from server.glove_mapping import GloveMapping
-    from server.scene import Scene
+    from prehension.server.kernels import fk as fk_kernel
+
+    from prehension.server.kernels import hand as hand_kernel
+
+    from prehension.server.kernels import ik as ik_kernel
+
+    from prehension.server.kernels import live as live_kernel
+
+    from prehension.server.kernels import primitives as primitive_kernel
+    from prehension.protocol.commands import parse_command
+    from prehension.server.live.mapping import GloveMapping
+    from prehension.server.scene import Scene
 
     MotionServer.warm_up()
     kernels = [k for m in (fk_kernel, hand_kernel, ik_kernel, live_kernel, primitive_kernel)

@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 import zmq
 
-import protocol
-from server import snapshot as sn
-from server.command_schema import parse_command
-from server.scene import Scene, SceneError
+from prehension import protocol
+from prehension.server import snapshot as sn
+from prehension.protocol.commands import parse_command
+from prehension.server.scene import Scene, SceneError
 from tests.conftest import ROOT, cli_env, free_ports as _ports
 from zmq.utils.monitor import recv_monitor_message
 
@@ -176,7 +176,7 @@ def test_a_failed_write_leaves_the_old_snapshot_whole(tmp_path, monkeypatch):
 
 _WRITER = """
 import sys, hashlib
-from server.snapshot import write_snapshot, FORMAT, VERSION
+from prehension.server.snapshot import write_snapshot, FORMAT, VERSION
 path, n = sys.argv[1], 0
 while True:
     n += 1

@@ -1,0 +1,199 @@
+"""`prehension export`: the model as URDF, or a recording as BVH, glTF or CSV."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from prehension.cli import CliError, finite_float, positive_float, print_json
+from prehension.commands.model import add_actor_size_arguments, build
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="format", metavar="FORMAT", required=True)
+    urdf = sub.add_parser("urdf", help="one side's arm and hand chain as URDF, rooted at the body frame",
+                          description="Write one side's arm and hand chain as URDF (revolute joints, "
+                                      "limits in radians, hand center as a fixed frame).")
+    urdf.add_argument("--side", choices=("right", "left"), default="right")
+    add_actor_size_arguments(urdf)
+    urdf.add_argument("-o", "--output", required=True, metavar="FILE", help="URDF file to write ('-' for stdout)")
+    urdf.set_defaults(run=run_urdf)
+
+    bvh = sub.add_parser("bvh", help="an actor's motion as BVH (Blender and other animation tools)",
+                         description="Write each chosen actor of a recording as BVH: HIERARCHY from the "
+                                     "model (offsets measured from the recording, metres, Y up), MOTION "
+                                     "with one channel per DOF (docs/clients.md has the mapping).")
+    _recording_arguments(bvh)
+    bvh.add_argument("--actor", action="append", metavar="NAME",
+                     help="actor to export (repeat for several; default all). With several actors, "
+                          "OUT gets the actor's name before its suffix: walk_ann.bvh")
+    bvh.add_argument("--fps", type=positive_float, default=None, metavar="HZ",
+                     help="frame rate (default: the posture rate)")
+    bvh.add_argument("--scale", type=positive_float, default=1.0, help="length unit per metre (100 for cm)")
+    bvh.set_defaults(run=run_bvh)
+
+    csv = sub.add_parser("csv", help="DOF curves as CSV (time + one column per actor.dof)",
+                         description="Write the DOF curves (degrees) of a recording as CSV: time_s, t_ns, "
+                                     "then <actor>.<dof> columns.")
+    _recording_arguments(csv)
+    csv.add_argument("--actor", action="append", metavar="NAME", help="actor to include (repeat; default all)")
+    csv.add_argument("--fps", type=positive_float, default=None, metavar="HZ",
+                     help="resample at this rate (default: one row per posture time)")
+    csv.set_defaults(run=run_csv)
+
+    gltf = sub.add_parser("gltf", help="the scene at one frame as glTF (.glb or .gltf)",
+                          description="Write the scene at one frame as glTF: objects, and each actor's bones "
+                                      "and sensor spheres (red when touching). Binary .glb unless OUT ends "
+                                      "in .gltf.")
+    _recording_arguments(gltf)
+    gltf.add_argument("--actor", action="append", metavar="NAME", help="actor to include (repeat; default all)")
+    where = gltf.add_mutually_exclusive_group()
+    where.add_argument("--frame", type=int, default=-1, metavar="N",
+                       help="frame index at --fps, negative from the end (default -1: the last)")
+    where.add_argument("--time", type=finite_float, default=None, metavar="S",
+                       help="seconds after the first posture")
+    gltf.add_argument("--fps", type=positive_float, default=30.0, metavar="HZ",
+                      help="frame rate used to number frames (default 30)")
+    gltf.set_defaults(run=run_gltf)
+
+
+def _recording_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", metavar="FILE.rec", help="a recording (prehension record)")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT", help="file to write ('-' for stdout, "
+                        "except glTF)")
+    parser.add_argument("--json", action="store_true", help="print a JSON summary")
+
+
+def _load(path: str):
+    from prehension.clients.errors import ClientError
+    from prehension.clients.timeline import load_timeline
+
+    try:
+        return load_timeline(path)
+    except ClientError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _write(path: str, text: str) -> None:
+    if path == "-":
+        sys.stdout.write(text)
+        return
+    try:
+        Path(path).write_text(text)
+    except OSError as exc:
+        raise CliError(f"cannot write {path}: {exc.strerror}") from None
+
+
+def _check_json(args: argparse.Namespace) -> None:
+    if args.json and args.output == "-":
+        raise CliError("--json needs -o FILE: stdout carries the export")
+
+
+def run_bvh(args: argparse.Namespace) -> int:
+    from prehension.clients.errors import ClientError
+    from prehension.clients.export.bvh import bvh_text
+
+    _check_json(args)
+    timeline = _load(args.recording)
+    summaries = []
+    try:
+        actors = timeline.check_actors(args.actor)
+        if len(actors) > 1 and args.output == "-":
+            raise CliError("several actors cannot go to stdout: choose one with --actor")
+        for actor in actors:
+            text, summary = bvh_text(timeline, actor, fps=args.fps, scale=args.scale)
+            out = args.output
+            if len(actors) > 1:
+                p = Path(out)
+                out = str(p.with_name(f"{p.stem}_{actor}{p.suffix or '.bvh'}"))
+            _write(out, text)
+            summaries.append({**summary, "output": out})
+    except ClientError as exc:
+        raise CliError(str(exc)) from None
+    if args.json:
+        print_json(summaries)
+    return 0
+
+
+def run_csv(args: argparse.Namespace) -> int:
+    from prehension.clients.errors import ClientError
+    from prehension.clients.export.csv import csv_text
+
+    _check_json(args)
+    timeline = _load(args.recording)
+    try:
+        text, summary = csv_text(timeline, args.actor, fps=args.fps)
+    except ClientError as exc:
+        raise CliError(str(exc)) from None
+    _write(args.output, text)
+    if args.json:
+        print_json({**summary, "output": args.output})
+    return 0
+
+
+def run_gltf(args: argparse.Namespace) -> int:
+    from prehension.clients.errors import ClientError
+    from prehension.clients.export.gltf import scene_of_snapshot
+    from prehension.clients.timeline import frame_times
+
+    if args.output == "-":
+        raise CliError("glTF needs a file name (.glb or .gltf)")
+    timeline = _load(args.recording)
+    try:
+        actors = timeline.check_actors(args.actor)
+        times = frame_times(timeline, args.fps)
+        if args.time is not None:
+            span = (times[-1] - times[0]) / 1e9
+            if not 0 <= args.time <= span:
+                raise CliError(f"--time {args.time:g} s is outside the recording (0 to {span:.3f} s)")
+            t = int(times[0] + args.time * 1e9)
+            frame = None
+        else:
+            if not -len(times) <= args.frame < len(times):
+                raise CliError(f"frame {args.frame} out of range (the recording has {len(times)} frames at "
+                               f"{args.fps:g} Hz)")
+            frame = args.frame % len(times)
+            t = int(times[frame])
+        scene = scene_of_snapshot(timeline.snapshot(t, actors))
+    except ClientError as exc:
+        raise CliError(str(exc)) from None
+    kind = "gltf" if args.output.lower().endswith(".gltf") else "glb"
+    try:
+        if kind == "gltf":
+            # .gltf keeps its buffers inside the JSON as data URIs: one file to copy
+            Path(args.output).write_text(_gltf_embedded(scene))
+        else:
+            Path(args.output).write_bytes(scene.export(file_type="glb"))
+    except OSError as exc:
+        raise CliError(f"cannot write {args.output}: {exc.strerror}") from None
+    if args.json:
+        print_json({"output": args.output, "format": kind, "frame": frame, "t_ns": t,
+                    "nodes": len(scene.graph.nodes_geometry), "actors": actors})
+    return 0
+
+
+def _gltf_embedded(scene) -> str:
+    from trimesh.exchange.gltf import export_gltf
+
+    files = export_gltf(scene, embed_buffers=True)
+    return files["model.gltf"].decode("utf-8")
+
+
+def run_urdf(args: argparse.Namespace) -> int:
+    from prehension.kinematics.urdf import to_urdf
+
+    text = to_urdf(build(args), args.side)
+    if args.output == "-":
+        print(text, end="")
+        return 0
+    path = Path(args.output)
+    try:
+        path.write_text(text)
+    except OSError as exc:
+        raise CliError(f"cannot write {path}: {exc.strerror}") from None
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:  # pragma: no cover - a subcommand is required
+    raise CliError("choose a format")

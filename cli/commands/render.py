@@ -1,0 +1,139 @@
+"""`prehension render`: draw frames of a recording (or of a live stream) to PNG or GIF."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+
+from prehension.transport.client_keys import add_arguments as add_key_arguments
+from prehension.cli import CliError, positive_float, print_json
+
+
+def _size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"(\d+)[xX](\d+)", text)
+    if not m or not (64 <= int(m[1]) <= 4096 and 64 <= int(m[2]) <= 4096):
+        raise argparse.ArgumentTypeError(f"expected WxH, 64..4096 pixels each, got {text!r}")
+    return int(m[1]), int(m[2])
+
+
+def _view(text: str) -> tuple[float, float]:
+    try:
+        elev, azim = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected ELEV,AZIM in degrees, got {text!r}") from None
+    return elev, azim
+
+
+def _look(text: str) -> tuple[float, float, float, float]:
+    try:
+        x, y, z, half = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z,HALF in metres, got {text!r}") from None
+    if not half > 0:
+        raise argparse.ArgumentTypeError("HALF must be > 0")
+    return x, y, z, half
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("Draw frames offscreen (matplotlib): bones, sensor spheres (red when touching), "
+                          "objects (orange when held). Frames are numbered at --fps from the first "
+                          "posture to the last. A .gif gets every selected frame, a .png the last one "
+                          "(or one file per frame, NAME_0000.png, when --frames selects several).")
+    parser.add_argument("recording", nargs="?", metavar="FILE.rec", help="a recording (prehension record)")
+    parser.add_argument("--server", default=None, metavar="ENDPOINT",
+                        help="render the live stream of this PUB endpoint instead of a file")
+    parser.add_argument("--duration", type=positive_float, default=3.0, metavar="S",
+                        help="with --server: seconds of stream to collect (default 3)")
+    parser.add_argument("--out", "-o", required=True, metavar="FILE.png|FILE.gif")
+    parser.add_argument("--frames", default=None, metavar="A:B:STEP",
+                        help="frame selection, Python slice syntax (e.g. 0:100:5, -1, ::2)")
+    parser.add_argument("--fps", type=positive_float, default=10.0, metavar="HZ",
+                        help="frame rate for numbering frames and playing the GIF (default 10)")
+    parser.add_argument("--actor", action="append", metavar="NAME", help="actor to draw (repeat; default all)")
+    parser.add_argument("--size", type=_size, default=(900, 700), metavar="WxH", help="pixels (default 900x700)")
+    parser.add_argument("--view", type=_view, default=(18.0, -60.0), metavar="ELEV,AZIM",
+                        help="camera elevation and azimuth in degrees (default 18,-60)")
+    parser.add_argument("--look", type=_look, default=None, metavar="X,Y,Z,HALF",
+                        help="view a cube of half-size HALF metres around X,Y,Z (a close-up) instead of "
+                             "fitting everything")
+    parser.add_argument("--json", action="store_true", help="print a JSON summary")
+    add_key_arguments(parser)  # --server only: connect as a CURVE client
+
+
+def _live_timeline(endpoint: str, duration: float, keys=None):
+    """(timeline, messages received) of ``duration`` seconds of a live PUB stream."""
+    import time
+
+    import zmq
+
+    from prehension import protocol
+    from prehension.clients.recorder import open_subscriber
+    from prehension.clients.timeline import Timeline
+
+    tl = Timeline()
+    sock = open_subscriber(endpoint, keys=keys)
+    end = time.monotonic() + duration
+    received = 0
+    try:
+        while (left := end - time.monotonic()) > 0:
+            if not sock.poll(int(min(left, 0.2) * 1000) + 1):
+                continue
+            for _ in range(1000):
+                try:
+                    frames = sock.recv_multipart(zmq.NOBLOCK)
+                except zmq.Again:
+                    break
+                received += 1
+                try:
+                    tl.feed(time.time_ns(), protocol.decode(frames))
+                except protocol.ProtocolError:
+                    tl.invalid += 1
+    finally:
+        sock.close(0)
+    tl.finish()
+    return tl, received
+
+
+def run(args: argparse.Namespace) -> int:
+    from prehension.transport.client_keys import load_client_keys, silence_hint
+    from prehension.clients.errors import ClientError
+    from prehension.clients.renderer import RenderOptions, render
+    from prehension.clients.timeline import frame_times, load_timeline, parse_frames
+    from prehension.transport.security import KeysError
+
+    if (args.recording is None) == (args.server is None):
+        raise CliError("give a recording FILE or --server ENDPOINT (one of them)")
+    if args.keys is not None and args.server is None:
+        raise CliError("--keys applies to --server (a recording file needs no keys)")
+    try:
+        keys = load_client_keys(args.keys, args.key_name)
+    except KeysError as exc:
+        raise CliError(str(exc)) from None
+    if not args.out.lower().endswith((".png", ".gif")):
+        raise CliError(f"--out must end in .png or .gif, got {args.out!r}")
+    try:
+        if args.recording:
+            timeline, received = load_timeline(args.recording), None
+        else:
+            timeline, received = _live_timeline(args.server, args.duration, keys)
+        if args.server and not timeline.actors:
+            silent = received == 0
+            raise CliError(f"no actor (model and postures) seen on {args.server} in {args.duration:g} s"
+                           + (f"; no answer: {silence_hint(keys)}" if silent else ""))
+        actors = timeline.check_actors(args.actor)
+        times = frame_times(timeline, args.fps)
+        spec = args.frames if args.frames is not None or args.out.lower().endswith(".gif") else "-1"
+        chosen = parse_frames(spec, len(times))
+        snapshots = [timeline.snapshot(int(times[i]), actors) for i in chosen]
+        written = render(snapshots, args.out, RenderOptions(size=args.size, elev=args.view[0], azim=args.view[1],
+                                                            fps=args.fps, look=args.look), t0_ns=int(times[0]))
+    except ClientError as exc:
+        raise CliError(str(exc)) from None
+    if args.json:
+        print_json({"files": [str(p) for p in written], "frames": chosen, "actors": actors,
+                    "frames_total": len(times)})
+    else:
+        print(f"wrote {', '.join(map(str, written[:3]))}{' ...' if len(written) > 3 else ''} "
+              f"({len(chosen)} frames)", file=sys.stderr)
+    return 0

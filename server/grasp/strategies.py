@@ -1,0 +1,152 @@
+"""Grasp strategies as data: which fingers take part, the hand's preshape (thumb
+opposition, finger spread) and how fast each DOF closes.
+
+DOF names here carry no side prefix (``index_fl1``); :func:`side_posture` and
+:func:`closing_rates` turn them into full posture vectors for one side of a model.
+Angles in degrees; a closing rate is the fraction of a DOF's flexion range it covers
+per unit of closing "time" (the sensor stage integrates it), so 1.0 closes the whole
+range in one unit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
+
+import numpy as np
+
+from prehension.server.errors import ServerError
+from prehension.kinematics.model import FINGER_NAMES, PREFIX, ActorModel
+
+STRATEGY_NAMES = ("pinch", "tripod", "lateral", "wrap", "disk")
+ALL_FINGERS = ("thumb",) + FINGER_NAMES
+
+
+class StrategyError(ServerError):
+    """Unknown strategy name."""
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """One way of closing a hand.
+
+    fingers : the fingers whose sensors grasp (the others keep their preshape).
+    preshape: DOF -> degrees applied before closing (opposition, spread, tucked fingers).
+    rates   : DOF -> closing rate (fraction of the DOF's range toward flexion per unit).
+    palm    : whether the palm sensors take part (wrap).
+    """
+
+    name: str
+    fingers: tuple[str, ...]
+    preshape: Mapping[str, float]
+    rates: Mapping[str, float]
+    palm: bool = False
+    description: str = ""
+
+
+def _finger_rates(fingers, fl1=1.0, fl2=1.0, fl3=0.8) -> dict[str, float]:
+    return {f"{f}_{j}": r for f in fingers for j, r in (("fl1", fl1), ("fl2", fl2), ("fl3", fl3))}
+
+
+#: Precision grips push the thumb toward the fingers with its first (carpometacarpal)
+#: flexion and keep its distal joints nearly straight; power grips curl it.
+_THUMB_PRECISION = {"thumb_fl1": 1.0, "thumb_fl2": 0.35, "thumb_fl3": 0.2}
+_THUMB_POWER = {"thumb_fl1": 1.0, "thumb_fl2": 0.6, "thumb_fl3": 0.5}
+#: Fingers that take no part are curled into the palm, out of the object's way.
+_TUCK = {"fl1": -90.0, "fl2": -100.0, "fl3": -60.0}
+
+
+def _tucked(*fingers: str) -> dict[str, float]:
+    return {f"{f}_{j}": v for f in fingers for j, v in _TUCK.items()}
+
+
+STRATEGIES: dict[str, Strategy] = {
+    "pinch": Strategy(
+        "pinch", ("thumb", "index"),
+        MappingProxyType({"thumb_pivot": -60.0, "thumb_abduct": -10.0, **_tucked("middle", "ring", "pinky")}),
+        MappingProxyType({**_finger_rates(["index"], 1.0, 0.6, 0.3), **_THUMB_PRECISION}),
+        description="thumb and index fingertips; the other fingers tucked"),
+    "tripod": Strategy(
+        "tripod", ("thumb", "index", "middle"),
+        # the thumb opposed, fully palmar and extended at its CMC: a cage ~7 cm wide
+        # between the thumb pad and the finger pads, so the largest sphere Table 1 gives
+        # the tripod (5.7 cm) fits before the fingers close and the hand need not back
+        # off past the fingertips
+        MappingProxyType({"thumb_pivot": -55.0, "thumb_abduct": -30.0, "thumb_fl1": 10.0, "index_pivot": -5.0,
+                          "middle_pivot": 5.0, **_tucked("ring", "pinky")}),
+        MappingProxyType({**_finger_rates(["index", "middle"], 1.0, 0.6, 0.3), **_THUMB_PRECISION}),
+        description="thumb, index and middle fingertips around a small round object"),
+    "lateral": Strategy(
+        "lateral", ("thumb", "index"),
+        # a key grip: the index curled with its radial side turned toward the thumb
+        # (pivoted away from it), the thumb in the palm plane, lifted palmar and extended
+        # at its CMC so that ~6 cm open between its pad and the index; the thumb closes
+        # across, the index curls on. The other fingers are tucked out of the way.
+        MappingProxyType({"thumb_pivot": 0.0, "thumb_abduct": -20.0, "thumb_fl1": 10.0, "index_fl1": -30.0,
+                          "index_fl2": -60.0, "index_pivot": -20.0, "middle_pivot": -15.0,
+                          **_tucked("middle", "ring", "pinky")}),
+        MappingProxyType({"index_fl2": 0.3, "index_fl3": 0.3, **_THUMB_PRECISION}),
+        description="thumb pad against the side of the index"),
+    "wrap": Strategy(
+        "wrap", ALL_FINGERS,
+        # the thumb starts open, in the palm plane, so the palm can reach the object;
+        # it opposes while it closes
+        MappingProxyType({"thumb_pivot": -5.0, "thumb_abduct": 15.0}),
+        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 1.0, 0.8), **_THUMB_POWER, "thumb_pivot": 0.8,
+                          "metacarpus": 0.5}),
+        palm=True, description="all fingers and the palm around the object"),
+    "disk": Strategy(
+        "disk", ALL_FINGERS,
+        # the thumb only a third opposed and extended at its CMC, in the palm plane, so
+        # that it starts outside the disc and comes round onto it by opposing (its pivot
+        # closes) instead of landing on the face from above
+        MappingProxyType({"thumb_pivot": -30.0, "thumb_abduct": 0.0, "thumb_fl1": 10.0, "index_pivot": 15.0,
+                          "middle_pivot": 5.0, "ring_pivot": -8.0, "pinky_pivot": -15.0}),
+        MappingProxyType({**_finger_rates(FINGER_NAMES, 1.0, 0.6, 0.5), "thumb_pivot": 0.5, "thumb_fl2": 0.2,
+                          "thumb_fl3": 0.1}),
+        description="all fingers spread over a disc, the thumb coming round onto it from the side"),
+}
+
+
+def get_strategy(name: str) -> Strategy:
+    try:
+        return STRATEGIES[name]
+    except KeyError:
+        raise StrategyError(f"unknown strategy {name!r} (choose from {', '.join(STRATEGY_NAMES)})") from None
+
+
+def side_posture(model: ActorModel, side: str, values: Mapping[str, float], base: np.ndarray) -> np.ndarray:
+    """Copy of ``base`` (n,) with unprefixed hand DOF values set for ``side``, couplings applied."""
+    q = np.array(base, float)
+    prefix = PREFIX[side]
+    for name, value in values.items():
+        q[model.dof(prefix + name)] = value
+    return model.clamp(model.apply_couplings(q))
+
+
+def preshape(model: ActorModel, side: str, strategy: Strategy, base: np.ndarray) -> np.ndarray:
+    """The open hand for ``strategy``: the side's hand DOFs at rest, then the preshape."""
+    q = np.array(base, float)
+    q[model.hand_dofs(side)] = 0.0
+    return side_posture(model, side, strategy.preshape, q)
+
+
+def closing_rates(model: ActorModel, side: str, strategy: Strategy) -> np.ndarray:
+    """(n,) degrees per unit of closing for every DOF (0 for DOFs that do not close).
+
+    Closing moves each DOF toward its flexion end (the lower limit): the rate is the
+    strategy's fraction times the DOF's whole range."""
+    rates = np.zeros(model.n_dofs)
+    prefix = PREFIX[side]
+    for name, fraction in strategy.rates.items():
+        d = model.dof(prefix + name)
+        lo, hi = model.dof_limits[d]
+        rates[d] = -fraction * (hi - lo)
+    return rates
+
+
+def describe_strategies() -> dict:
+    """Every strategy as plain data (for docs, `describe` replies and --json output)."""
+    return {s.name: {"fingers": list(s.fingers), "preshape_deg": dict(s.preshape), "rates": dict(s.rates),
+                     "palm": s.palm, "description": s.description} for s in STRATEGIES.values()}

@@ -1,0 +1,280 @@
+"""Live-driven hands (a glove): fingers move toward the glove's flexion only as far as
+their sensors stay out of everything (DESIGN.md: approach, then contact with glove
+flexion blocked by contacts). Pure functions on an :class:`~prehension.server.scene.actors.Actor`.
+
+Speed (docs/performance.md): this runs for every glove frame, so the per-finger work is
+batched. A finger's own sensors move only with its own DOFs and the wrist (the palm's
+metacarpus DOF is moved last, after every finger has been tested with it unchanged), so
+testing each finger with the others at their start is the same as testing them one
+after another: all fingers' 9 probe fractions go through one FK call and one query per
+obstacle, and the blocked fingers' refinements through a second one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import numpy as np
+
+from prehension.server.kernels import live as live_kernel
+from prehension.server.kernels.primitives import primitive_spec
+from prehension.server.kernels.primitives import query as primitive_query
+from prehension.kinematics.model import FINGER_NAMES, HAND_DOFS, PREFIX, ActorModel
+from prehension.server.scene.actors import Actor
+from prehension.server.sensors.closing import TOUCH_DISTANCE, hand_kinematics, hand_sensor_centres
+
+#: A finger may end this far (metres) inside something while blocked (bisection slack).
+BLOCK_TOLERANCE = 1e-4
+#: Fractions of the move tried first, then again between the last free and first blocked one.
+_FRACTIONS = np.linspace(0.0, 1.0, 9)
+_FRACTIONS.flags.writeable = False
+
+
+@lru_cache(maxsize=64)
+def finger_groups(model: ActorModel, side: str) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """Per finger (thumb, index … pinky, palm): (DOF indices, indices of its own sensors
+    among ``hand_kinematics(model, side).sensors``). Cached per model and side."""
+    hk = hand_kinematics(model, side)
+    names = [model.sensor_names[i] for i in hk.sensors]
+    prefix = PREFIX[side]
+    out = []
+    for finger in ("thumb",) + FINGER_NAMES + ("palm",):
+        if finger == "palm":
+            dofs = [model.dof(prefix + "metacarpus")]
+            own = [i for i, n in enumerate(names) if not any(
+                n.startswith(prefix + f + "_") for f in ("thumb",) + FINGER_NAMES)]
+        else:
+            dofs = [model.dof(prefix + d) for d in HAND_DOFS if d.startswith(finger + "_")]
+            own = [i for i, n in enumerate(names) if n.startswith(f"{prefix}{finger}_")]
+        d, o = np.array(dofs, dtype=np.int64), np.array(own, dtype=np.int64)
+        d.flags.writeable = o.flags.writeable = False
+        out.append((d, o))
+    return tuple(out)
+
+
+@lru_cache(maxsize=64)
+def side_sensor_index(model: ActorModel, side: str) -> np.ndarray:
+    """Read-only ``model.side_sensors(side)`` (cached: it is asked for every frame)."""
+    idx = model.side_sensors(side)
+    idx.flags.writeable = False
+    return idx
+
+
+@dataclass(frozen=True, eq=False)
+class _GroupTables:
+    """``finger_groups`` as the flat arrays :func:`prehension.server.kernels.live.block_groups` takes."""
+
+    dofs: np.ndarray
+    dofs_ptr: np.ndarray
+    own: np.ndarray
+    own_ptr: np.ndarray
+    chain: np.ndarray  # per group, the subtree joints carrying its sensors (parents first)
+    chain_ptr: np.ndarray
+
+
+def _csr(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    ptr = np.zeros(len(parts) + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum([len(p) for p in parts])
+    flat = np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+    return flat, ptr
+
+
+@lru_cache(maxsize=64)
+def group_tables(model: ActorModel, side: str) -> _GroupTables:
+    hk = hand_kinematics(model, side)
+    groups = finger_groups(model, side)
+    chains = []
+    for _, own in groups:
+        needed: set[int] = set()
+        for j in hk.sensor_joint[own]:
+            j = int(j)
+            while j >= 0 and j not in needed:
+                needed.add(j)
+                j = int(hk.parent[j])
+        chains.append(np.array(sorted(needed), dtype=np.int64))
+    dofs, dofs_ptr = _csr([d for d, _ in groups])
+    own, own_ptr = _csr([o for _, o in groups])
+    chain, chain_ptr = _csr(chains)
+    return _GroupTables(dofs, dofs_ptr, own, own_ptr, chain, chain_ptr)
+
+
+def _distance(obj, points: np.ndarray) -> np.ndarray:
+    """(n,) signed distances of points (n, 3) world to obj (compiled for primitives,
+    equal to ``obj.query`` within 1e-12 m)."""
+    spec = primitive_spec(obj)
+    if spec is None:
+        return obj.query(points).distance
+    return primitive_query(*spec, np.ascontiguousarray(points, dtype=np.float64))[0]
+
+
+def _free(hk, q0, q_goal, wrist_R, wrist_p, moves, obstacles, spheres) -> list[np.ndarray]:
+    """For each (dofs, own, fractions) in ``moves``: (len(fractions),) bool, the posture
+    with ``dofs`` that fraction of the way from q0 to q_goal keeps every sensor of
+    ``own`` out of every obstacle and static sphere (within BLOCK_TOLERANCE)."""
+    counts = [len(fr) for _, _, fr in moves]
+    trial = np.repeat(q0[None], sum(counts), axis=0)
+    row = 0
+    for (dofs, _, fr), n in zip(moves, counts):
+        trial[row:row + n, dofs] = q0[dofs] + fr[:, None] * (q_goal[dofs] - q0[dofs])
+        row += n
+    centres = hand_sensor_centres(hk, trial, wrist_R, wrist_p)  # (B, m, 3)
+    # the points each move must keep free, gathered for one query per obstacle
+    pts, rad, rows = [], [], []
+    row = 0
+    for (_, own, _), n in zip(moves, counts):
+        pts.append(centres[row:row + n][:, own].reshape(-1, 3))
+        rad.append(np.tile(hk.sensor_radius[own], n))
+        rows.append(np.repeat(np.arange(row, row + n), len(own)))
+        row += n
+    flat, r, owner = np.concatenate(pts), np.concatenate(rad), np.concatenate(rows)
+    bad = np.zeros(len(flat), bool)
+    for o in obstacles:
+        bad |= ~(_distance(o, flat) - r >= -BLOCK_TOLERANCE)
+    if len(spheres):
+        d = np.linalg.norm(flat[:, None, :] - spheres[None, :, :3], axis=-1) - r[:, None] - spheres[None, :, 3]
+        bad |= ~np.all(d >= -BLOCK_TOLERANCE, axis=1)
+    ok = np.ones(len(trial), bool)
+    ok[owner[bad]] = False
+    out, row = [], 0
+    for n in counts:
+        out.append(ok[row:row + n])
+        row += n
+    return out
+
+
+def blocked_fingers(a: Actor, side: str, q_goal: np.ndarray, obstacles, spheres: np.ndarray) -> None:
+    """Move each finger of ``side`` from ``a.q`` toward ``q_goal`` as far as no sensor of
+    that finger goes into anything (bisection over the fraction of the move: 9 fractions,
+    then 9 between the last free and the first blocked one, 1/64 of the move). A finger
+    already inside something at its start does not move. Refreshes the actor.
+
+    ``obstacles``: objects (any shape); ``spheres`` (k, 4) static sphere sensors. The
+    numpy search: a glove frame with only primitives near the hand takes the same search
+    compiled (``live_kernel.live_step``); this one serves meshes and composites."""
+    hk = hand_kinematics(a.model, side)
+    wrist_R = a.frames.rotations[hk.wrist]
+    wrist_p = a.frames.positions[hk.wrist]
+    q0 = a.q.copy()
+    q = q0.copy()
+    same = np.abs(q0 - q_goal) <= 1e-8 + 1e-5 * np.abs(q_goal)  # np.allclose, per DOF
+    groups = [(dofs, own) for dofs, own in finger_groups(a.model, side) if not same[dofs].all()]
+    if groups:
+        first = _free(hk, q0, q_goal, wrist_R, wrist_p, [(d, o, _FRACTIONS) for d, o in groups], obstacles, spheres)
+        refine = []
+        for (dofs, own), ok in zip(groups, first):
+            if ok.all():
+                q[dofs] = q_goal[dofs]
+                continue
+            k = int(np.argmin(ok))  # first blocked fraction
+            if k == 0:  # already inside at the start: do not move this finger
+                continue
+            lo, hi = _FRACTIONS[k - 1], _FRACTIONS[k]
+            refine.append((dofs, own, lo, lo + (hi - lo) * _FRACTIONS))
+        if refine:
+            second = _free(hk, q0, q_goal, wrist_R, wrist_p, [(d, o, sub) for d, o, _, sub in refine],
+                           obstacles, spheres)
+            for (dofs, _, lo, sub), ok2 in zip(refine, second):
+                best = sub[int(np.flatnonzero(ok2)[-1])] if ok2.any() else lo
+                q[dofs] = q0[dofs] + best * (q_goal[dofs] - q0[dofs])
+    a.q = q
+    a.refresh()
+
+
+def touching(a: Actor, side: str, obstacles, spheres: np.ndarray) -> np.ndarray:
+    """Sensor indices of ``side`` (hand center excluded) within touch distance of anything
+    (the numpy companion of :func:`blocked_fingers`; ``live_kernel.sensor_gaps`` compiled)."""
+    idx = side_sensor_index(a.model, side)
+    idx = idx[a.contact_mask[idx]]
+    s = a.spheres[idx]
+    gap = np.full(len(idx), np.inf)
+    for o in obstacles:
+        gap = np.minimum(gap, _distance(o, s[:, :3]) - s[:, 3])
+    if len(spheres):
+        d = np.linalg.norm(s[:, None, :3] - spheres[None, :, :3], axis=-1) - s[:, None, 3] - spheres[None, :, 3]
+        gap = np.minimum(gap, d.min(axis=1))
+    return idx[gap <= TOUCH_DISTANCE]
+
+
+@dataclass(frozen=True, eq=False)
+class LiveTables:
+    """Everything of one actor's hand that ``live_kernel.live_step`` takes and that does
+    not change from frame to frame (built once per actor and side)."""
+
+    arm: tuple  # ArmIK.track_kernel_args()[0]
+    ik: tuple  # ... [1]
+    joints: tuple  # fk_kernel._all_tables: joint tables
+    sensors: tuple  # ... sensor and volume tables
+    hand_center: int
+    hand: tuple  # wrist, parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor_radius
+    groups: tuple  # group_tables as CSR arrays
+    side_sensors: np.ndarray  # the side's sensors (the hand's own extent)
+    touch_sensors: np.ndarray  # the side's contact sensors (touching)
+    base: tuple  # the actor's base rotation (3, 3) and position (3,), contiguous (a base never changes)
+    glove_head: tuple = ()  # glove_step's arguments from arm to sensors, flattened once
+    tail: tuple = ()  # ... and from hand to touch_sensors
+
+
+def live_tables(a: Actor, side: str) -> LiveTables:
+    cached = a._live_tables.get(side)
+    if cached is None:
+        from prehension.server.kernels.fk import _all_tables
+
+        hk = hand_kinematics(a.model, side)
+        t = group_tables(a.model, side)
+        arm, ik = a.ik[side].track_kernel_args
+        joints, sensors = _all_tables(a.model)
+        idx = np.asarray(side_sensor_index(a.model, side), dtype=np.int64)
+        cached = LiveTables(arm, ik, joints, sensors, int(a.model.hand_center_joint(side)),
+                            (int(hk.wrist), hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint,
+                             hk.sensor_offset, hk.sensor_radius),
+                            (t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr),
+                            idx, np.ascontiguousarray(idx[a.contact_mask[idx]]),
+                            (np.ascontiguousarray(a.base[:3, :3], dtype=float),
+                             np.ascontiguousarray(a.base[:3, 3], dtype=float)))
+        cached = replace(cached, glove_head=(*cached.arm, *cached.ik, *cached.joints, *cached.base, *cached.sensors),
+                         tail=(*cached.hand, *cached.groups, cached.side_sensors, cached.touch_sensors))
+        a._live_tables[side] = cached
+    return cached
+
+
+def live_step(a: Actor, side: str, target_body: np.ndarray, q_goal: np.ndarray | None, pack, masks,
+              reach_cap: float, margin: float):
+    """One glove frame of ``a``'s hand ``side`` through ``live_kernel.live_step``: the arm
+    follows ``target_body`` (4, 4, body frame) by warm-started IK and, unless ``q_goal``
+    is None (a holding hand), the fingers move toward ``q_goal`` as far as contacts let
+    them. Updates the actor (posture, state, version). Returns (IK errors (position m,
+    orientation rad, iterations, reason code), touching sensor indices or None, and, when
+    an obstacle near the hand is not a primitive, the ``gather_near`` result for the
+    numpy finger path (the arm has moved, the fingers not); else None)."""
+    t = live_tables(a, side)
+    fingers = q_goal is not None
+    out = live_kernel.live_step(
+        *t.arm, np.ascontiguousarray(target_body), *t.ik, *t.joints, *t.base, *t.sensors, a.q, t.hand_center,
+        fingers, *t.hand, *t.groups, a.q if q_goal is None else q_goal, t.side_sensors, t.touch_sensors,
+        reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
+    return _take(a, t, *out)
+
+
+def glove_step(a: Actor, side: str, values: np.ndarray, glove_tables: tuple, fingers: bool, pack, masks,
+               reach_cap: float, margin: float):
+    """:func:`live_step` toward what a glove frame's 16 ``values`` (finite: checked by
+    ``glove_mapping.check_values``) ask through ``glove_tables``
+    (GloveMapping.kernel_tables), the mapping inside the same compiled call
+    (``live_kernel.glove_step``). ``fingers`` False: a holding hand, the arm only.
+    Returns live_step's three results, then the goal posture (for the numpy finger
+    path; None when not ``fingers``) and the glove's openness."""
+    t = live_tables(a, side)
+    goal, openness, *out = live_kernel.glove_step(
+        values, *glove_tables, *t.glove_head, a.q, t.hand_center, fingers, *t.tail,
+        reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
+    return (*_take(a, t, *out), goal if fingers else None, openness)
+
+
+def _take(a: Actor, t: LiveTables, q, ik, state, touching, stage, near) -> tuple:
+    """The actor takes a live kernel's posture and state; (IK errors, touching sensor
+    indices or None, the ``gather_near`` result for the numpy finger path or None)."""
+    a.set_state(q, state)
+    if stage == 2:
+        return ik, t.touch_sensors[touching], None
+    return ik, None, (near if stage == 1 else None)

@@ -1,0 +1,402 @@
+"""The multi-sensor hand: fingers close by strategy and stop on contact (paper 3.3).
+
+"When one sensor is activated, all articulations above it are blocked": a sensor that
+touches an object or another sensor (same hand, the other hand, another actor) blocks
+every closing DOF that moves it (its carrying joint's DOF and those between it and the
+palm), while the DOFs past it keep closing, so the fingers end wrapped around the
+object. The grasp is complete when every closing DOF is blocked or at its limit.
+
+Closing runs in steps of the strategy's closing parameter. Each step is tried at 8
+fractions in one batched evaluation; when a new sensor would touch, the step is
+refined 8-fold again, so a contact is found to 1/64 of a step (well under 0.5 mm of
+fingertip travel) and no sensor ends deeper than :data:`PENETRATION_TOLERANCE` inside
+anything. Several hands close together (two hands on one object, a handshake) and see
+each other's sensors as they move.
+
+Everything here is pure: poses, postures and obstacles come in, results go out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Sequence
+
+import numpy as np
+
+from prehension.server.errors import ServerError
+from prehension.server.kernels import hand as hand_kernel
+from prehension.server.kernels import primitives as primitive_kernel
+from prehension.server.kernels.fk import forward_kinematics_one
+from prehension.kinematics.model import FINGER_NAMES, PREFIX, ActorModel
+from prehension.server.sensors.proximity import sphere_query
+from prehension.server.grasp.strategies import Strategy, closing_rates
+
+#: A sensor is active when its gap to something is at most this (metres).
+TOUCH_DISTANCE = 0.5e-3
+#: No sensor may end deeper than this inside anything (metres).
+PENETRATION_TOLERANCE = 0.5e-3
+#: Closing parameter per step (the strategy's rates are per unit of it).
+STEP = 1.0 / 8.0
+MAX_STEPS = 400
+SUBDIVISIONS = 8
+
+
+class SensorError(ServerError):
+    """Malformed closing input (unknown side, wrong posture shape)."""
+
+
+@dataclass(frozen=True, eq=False)
+class HandKinematics:
+    """FK of one hand's subtree relative to its wrist frame (the arm is still while
+    the fingers close); parents come before children."""
+
+    joints: np.ndarray  # (h,) model joint indices, parents before children
+    parent: np.ndarray  # (h,) index into ``joints`` or -1 for the wrist
+    offsets: np.ndarray  # (h, 3)
+    axes: np.ndarray  # (h, 3)
+    dof: np.ndarray  # (h,) model DOF index or -1
+    sensors: np.ndarray  # (m,) model sensor indices carried by the hand subtree or the wrist
+    sensor_joint: np.ndarray  # (m,) index into ``joints``, or -1 for the wrist
+    sensor_offset: np.ndarray  # (m, 3)
+    sensor_radius: np.ndarray  # (m,)
+    wrist: int  # model joint index of the wrist (wrist_pivot)
+
+
+@lru_cache(maxsize=64)
+def hand_kinematics(model: ActorModel, side: str) -> HandKinematics:
+    if side not in PREFIX:
+        raise SensorError(f"unknown side {side!r}")
+    wrist = model.joint(PREFIX[side] + "wrist_pivot")
+    inside = {wrist: -1}
+    joints = []
+    for j in range(len(model.joint_names)):
+        p = int(model.joint_parent[j])
+        if p in inside and j != wrist:
+            inside[j] = len(joints)
+            joints.append(j)
+    joints = np.array(joints)
+    parent = np.array([inside[int(model.joint_parent[j])] for j in joints])
+    prefix = PREFIX[side]
+    sensors = np.array([i for i, n in enumerate(model.sensor_names)
+                        if n.startswith(prefix) and int(model.sensor_joint[i]) in inside and n != prefix + "hand_center"])
+    return HandKinematics(
+        joints, parent, model.joint_offset[joints].copy(), model.joint_axis[joints].copy(),
+        model.joint_dof[joints].copy(), sensors,
+        np.array([inside[int(model.sensor_joint[s])] for s in sensors]),
+        model.sensor_offset[sensors].copy(), model.sensor_radius[sensors].copy(), wrist)
+
+
+def hand_sensor_centres(hk: HandKinematics, q_deg: np.ndarray, wrist_R: np.ndarray, wrist_p: np.ndarray) -> np.ndarray:
+    """(B, m, 3) world centres of the hand's sensors for postures q_deg (B, n) degrees."""
+    return hand_kernel.sensor_centres(hk.parent, hk.offsets, hk.axes, hk.dof, np.radians(q_deg),
+                                      wrist_R, wrist_p, hk.sensor_joint, hk.sensor_offset)
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One active sensor: what it touches, where, and how deep (metres, >= 0 inside)."""
+
+    hand: int
+    sensor: str
+    finger: str  # thumb, index, middle, ring, pinky or palm
+    target: str  # "object:<name>" or "sensor:<hand>/<sensor>"
+    point: np.ndarray  # (3,) contact point on the target's surface, world
+    normal: np.ndarray  # (3,) the target's outward normal there
+    depth: float  # penetration (negative: a gap within TOUCH_DISTANCE)
+
+    def to_dict(self) -> dict:
+        return {"sensor": self.sensor, "finger": self.finger, "target": self.target,
+                "point": self.point.tolist(), "normal": self.normal.tolist(), "depth_m": self.depth}
+
+
+@dataclass
+class ClosingHand:
+    """One hand to close: its actor's model and current posture (arm at the grasp frame,
+    hand at the preshape), base pose (4, 4) and strategy. ``label`` names it in results."""
+
+    model: ActorModel
+    side: str
+    strategy: Strategy
+    posture: np.ndarray
+    base: np.ndarray = field(default_factory=lambda: np.eye(4))
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class HandResult:
+    label: str
+    side: str
+    strategy: str
+    posture: np.ndarray  # (n,) degrees
+    contacts: tuple[Contact, ...]
+    stopped: dict  # DOF name -> "contact:<sensor>" or "limit"
+    fingers: dict  # finger -> list of its active sensor names
+
+    @property
+    def max_penetration(self) -> float:
+        return max([c.depth for c in self.contacts], default=0.0)
+
+    def to_dict(self) -> dict:
+        return {"label": self.label, "side": self.side, "strategy": self.strategy,
+                "contacts": [c.to_dict() for c in self.contacts], "stopped": self.stopped, "fingers": self.fingers,
+                "max_penetration_m": max(self.max_penetration, 0.0)}
+
+
+@dataclass(frozen=True)
+class ClosingResult:
+    hands: tuple[HandResult, ...]
+    steps: int
+    complete: bool  # every closing DOF blocked or at its limit
+
+
+_FINGERS = ("thumb",) + FINGER_NAMES + ("palm",)
+_FINGER_INDEX = np.vectorize({f: i for i, f in enumerate(_FINGERS)}.get, otypes=[int])
+_NEIGHBOURS = np.zeros((len(_FINGERS), len(_FINGERS)), bool)
+for _a, _b in (("index", "middle"), ("middle", "ring"), ("ring", "pinky")):
+    _NEIGHBOURS[_FINGERS.index(_a), _FINGERS.index(_b)] = _NEIGHBOURS[_FINGERS.index(_b), _FINGERS.index(_a)] = True
+
+
+def _finger_of(name: str) -> str:
+    base = name[2:]
+    for finger in ("thumb",) + FINGER_NAMES:
+        if base.startswith(finger + "_"):
+            return finger
+    return "palm"
+
+
+@lru_cache(maxsize=64)
+def _hand_layout(m: ActorModel, side: str):
+    """Per-hand constants (cached; treat as read-only): sensor names, finger of each
+    sensor, the DOFs that move each sensor (the blocking rule's "articulations above
+    it") and the within-hand pair mask before the start posture's overlaps are removed."""
+    hk = hand_kinematics(m, side)
+    names = [m.sensor_names[s] for s in hk.sensors]
+    finger = np.array([_finger_of(n) for n in names])
+    blocks = [m.dof_ancestors(int(m.sensor_joint[s])) for s in hk.sensors]
+    fi = _FINGER_INDEX(finger)
+    mask = (finger[:, None] != finger[None]) & ~_NEIGHBOURS[fi[:, None], fi[None]]
+    mask &= ~((finger[:, None] == "palm") & (finger[None] == "palm"))
+    # the thumb's metacarpal lies on the thenar eminence: never a contact
+    base = np.array([n.endswith(("_metacarpal_mid", "_thumb_mcp")) for n in names])
+    mask &= ~((base[:, None] & (finger[None] == "palm")) | ((finger[:, None] == "palm") & base[None]))
+    finger.flags.writeable = mask.flags.writeable = False
+    return names, finger, blocks, mask
+
+
+class _Hand:
+    """Working state of one closing hand."""
+
+    def __init__(self, index: int, spec: ClosingHand):
+        m = spec.model
+        self.index, self.spec, self.model = index, spec, m
+        self.hk = hand_kinematics(m, spec.side)
+        f = forward_kinematics_one(m, np.asarray(spec.posture, float), spec.base)  # compiled: one posture
+        self.wrist_R = f.rotations[self.hk.wrist].copy()
+        self.wrist_p = f.positions[self.hk.wrist].copy()
+        self.q = np.array(spec.posture, float)
+        self.rates = closing_rates(m, spec.side, spec.strategy)
+        self.lower = m.dof_limits[:, 0]
+        self.closing = np.flatnonzero(self.rates != 0)
+        self.moving = np.zeros(m.n_dofs, bool)
+        self.moving[self.closing] = True
+        self.moving &= self.q > self.lower + 1e-9
+        self.stopped = {m.dof_names[d]: "limit" for d in self.closing if not self.moving[d]}
+        names, self.finger, self.blocks, self.pair_base = _hand_layout(m, spec.side)
+        self.names = names
+        part = set(spec.strategy.fingers) | ({"palm"} if spec.strategy.palm else set())
+        self.participates = np.array([f in part for f in self.finger])
+        self.active = np.zeros(len(names), bool)
+        self.contacts: dict[int, Contact] = {}
+        self.radius = self.hk.sensor_radius
+
+    def centres(self, q: np.ndarray) -> np.ndarray:
+        return hand_sensor_centres(self.hk, q, self.wrist_R, self.wrist_p)
+
+    def trial(self, fractions: np.ndarray) -> np.ndarray:
+        """(k, n) postures a fraction of one step further along the closing."""
+        step = np.where(self.moving, self.rates * STEP, 0.0)
+        q = self.q[None, :] + fractions[:, None] * step[None, :]
+        return np.maximum(q, self.lower)
+
+
+def close_hands(hands: Sequence[ClosingHand], objects: Sequence = (), object_names: Sequence[str] | None = None,
+                static_spheres: np.ndarray | None = None, static_names: Sequence[str] | None = None) -> ClosingResult:
+    """Close every hand by its strategy until its sensors stop it.
+
+    objects : solids with ``query(points)`` (prehension.objects), world frame.
+    static_spheres : (k, 4) x, y, z, radius of sensors that do not move (other actors).
+    Returns each hand's final posture, contacts and why each closing DOF stopped.
+    """
+    work = [_Hand(i, h) for i, h in enumerate(hands)]
+    names = list(object_names) if object_names is not None else [getattr(o, "name", f"object{i}") for i, o in enumerate(objects)]
+    static = np.zeros((0, 4)) if static_spheres is None else np.asarray(static_spheres, float).reshape(-1, 4)
+    static_labels = list(static_names) if static_names is not None else [f"static{i}" for i in range(len(static))]
+    pair_mask = _sensor_pairs(work)
+    _register_initial_contacts(work, objects, names, static, static_labels, pair_mask)
+    steps = 0
+    fractions = np.arange(1, SUBDIVISIONS + 1) / SUBDIVISIONS
+    while steps < MAX_STEPS and any(h.moving.any() for h in work):
+        steps += 1
+        gaps, infos, postures = _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
+        hit = _new_hits(work, gaps)  # (k,) any new sensor touching at that fraction
+        if not hit.any():
+            _accept(work, postures, len(fractions) - 1)
+            continue
+        k = int(np.argmax(hit))
+        lo = 0.0 if k == 0 else fractions[k - 1]
+        sub = lo + (fractions[k] - lo) * fractions
+        gaps, infos, postures = _evaluate(work, objects, static, pair_mask, sub, names, static_labels)
+        deep = _too_deep(work, gaps)
+        ok = np.flatnonzero(~deep)
+        if ok.size == 0:  # even the smallest sub-step goes too deep: stay and activate what touches
+            gaps, infos, postures = _evaluate(work, objects, static, pair_mask, np.zeros(1), names, static_labels)
+            j = 0
+        else:
+            j = int(ok[-1])
+        _accept(work, postures, j)
+        _activate(work, gaps, infos, j)
+    complete = not any(h.moving.any() for h in work)
+    results = []
+    for h in work:
+        fingers: dict[str, list[str]] = {}
+        for i in np.flatnonzero(h.active):
+            fingers.setdefault(str(h.finger[i]), []).append(h.names[i])
+        results.append(HandResult(h.spec.label, h.spec.side, h.spec.strategy.name, h.q.copy(),
+                                  tuple(h.contacts[i] for i in sorted(h.contacts)), dict(h.stopped), fingers))
+    return ClosingResult(tuple(results), steps, complete)
+
+
+def _sensor_pairs(work: list[_Hand]) -> dict[tuple[int, int], np.ndarray]:
+    """Sensor pairs to test: across hands all of them; within a hand, the thumb against
+    the fingers, fingers against the palm and against non-neighbouring fingers, except
+    pairs already overlapping at the start. Neighbouring fingers slide along each other
+    as they flex (their sensors are ~1 mm apart at rest) and must not stop each other."""
+    out = {}
+    start = [h.centres(h.q[None])[0] for h in work]
+    for a in range(len(work)):
+        for b in range(a, len(work)):
+            ha, hb = work[a], work[b]
+            d = np.linalg.norm(start[a][:, None] - start[b][None], axis=-1)
+            touching = d < ha.radius[:, None] + hb.radius[None] + TOUCH_DISTANCE
+            if a == b:
+                mask = np.triu(ha.pair_base & ~touching, 1)
+            else:
+                mask = ~touching if _same_actor(ha, hb) else np.ones_like(touching)
+            out[(a, b)] = mask
+    return out
+
+
+def _same_actor(a: _Hand, b: _Hand) -> bool:
+    return a.model is b.model and np.array_equal(a.spec.base, b.spec.base)
+
+
+def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels):
+    """Gaps of every sensor of every hand at each trial fraction.
+
+    Returns per hand: gaps (k, m) = min over targets of (distance - radius); infos, a
+    callable giving (target, point, normal) for (hand, fraction index, sensor); and
+    postures (k, n)."""
+    postures = [h.trial(fractions) for h in work]
+    centres = [h.centres(q) for h, q in zip(work, postures)]
+    k = len(fractions)
+    gaps = [np.full((k, len(h.names)), np.inf) for h in work]
+    best = [np.full((k, len(h.names)), -1, dtype=np.int64) for h in work]  # target code
+    points = [np.zeros((k, len(h.names), 3)) for h in work]
+    normals = [np.zeros((k, len(h.names), 3)) for h in work]
+    # compiled offers update the arrays in place (keep the strictly smaller gap, so the
+    # first of equal targets wins, as the order objects, static spheres, sensor pairs)
+    specs = [primitive_kernel.primitive_spec(obj) for obj in objects]
+
+    for i, h in enumerate(work):
+        shape = (k, len(h.names))
+        out = (gaps[i], best[i], points[i], normals[i])
+        flat = None
+        for o, obj in enumerate(objects):
+            if specs[o] is not None:
+                kind, prm, pose = specs[o]
+                primitive_kernel.offer_primitive(kind, prm, pose, centres[i], h.radius, o, *out)
+                continue
+            if flat is None:
+                flat = centres[i].reshape(-1, 3)
+                radii = np.broadcast_to(h.radius, shape).reshape(-1)
+            dist, closest, normal = sphere_query(obj, flat, radii, TOUCH_DISTANCE)
+            g = dist.reshape(k, -1) - h.radius
+            primitive_kernel.offer(*out, g, np.full(shape, o, dtype=np.int64), closest.reshape(k, -1, 3),
+                                   normal.reshape(k, -1, 3))
+        if len(static):
+            diff = centres[i][:, :, None, :] - static[None, None, :, :3]
+            dist = np.linalg.norm(diff, axis=-1)
+            g_all = dist - h.radius[None, :, None] - static[None, None, :, 3]
+            j = np.argmin(g_all, axis=-1)
+            g = np.take_along_axis(g_all, j[..., None], -1)[..., 0]
+            c = static[j]
+            nrm = np.take_along_axis(diff, j[..., None, None].repeat(3, -1), 2)[:, :, 0] / np.maximum(
+                np.take_along_axis(dist, j[..., None], -1), 1e-12)
+            primitive_kernel.offer(*out, g, (10_000 + j).astype(np.int64), c[..., :3] + nrm * c[..., 3:4], nrm)
+    for (a, b), mask in pair_mask.items():
+        if not mask.any():
+            continue
+        sym = mask | mask.T if a == b else mask
+        ga, pa, gb, pb = hand_kernel.pair_gaps(centres[a], work[a].radius, centres[b], work[b].radius, sym)
+        roles = ((a, b, ga, pa),) if a == b else ((a, b, ga, pa), (b, a, gb, pb))
+        for side, other, g, partner in roles:
+            primitive_kernel.offer_partners(centres[side], centres[other], work[other].radius, g, partner,
+                                            1_000_000 * (other + 1), gaps[side], best[side], points[side],
+                                            normals[side])
+
+    def info(i, t, s):
+        code = int(best[i][t, s])
+        if code >= 1_000_000:
+            other_hand = code // 1_000_000 - 1
+            target = f"sensor:{work[other_hand].spec.label or other_hand}/{work[other_hand].names[code % 1_000_000]}"
+        elif code >= 10_000:
+            target = f"sensor:{static_labels[code - 10_000]}"
+        else:
+            target = f"object:{names[code]}"
+        return target, points[i][t, s].copy(), normals[i][t, s].copy()
+
+    return gaps, info, postures
+
+
+def _new_hits(work, gaps) -> np.ndarray:
+    k = gaps[0].shape[0]
+    out = np.zeros(k, bool)
+    for h, g in zip(work, gaps):
+        out |= np.any((g <= TOUCH_DISTANCE) & ~h.active[None], axis=1)
+    return out
+
+
+def _too_deep(work, gaps) -> np.ndarray:
+    out = np.zeros(gaps[0].shape[0], bool)
+    for h, g in zip(work, gaps):
+        out |= np.any((g < -PENETRATION_TOLERANCE) & ~h.active[None], axis=1)
+    return out
+
+
+def _accept(work, postures, j: int) -> None:
+    for h, q in zip(work, postures):
+        new = q[j]
+        reached = h.moving & (new <= h.lower + 1e-9)
+        h.q = new.copy()
+        for d in np.flatnonzero(reached):
+            h.moving[d] = False
+            h.stopped.setdefault(h.model.dof_names[d], "limit")
+
+
+def _register_initial_contacts(work, objects, names, static, static_labels, pair_mask) -> None:
+    gaps, info, _ = _evaluate(work, objects, static, pair_mask, np.zeros(1), names, static_labels)
+    _activate(work, gaps, info, 0)
+
+
+def _activate(work, gaps, info, j: int) -> None:
+    for i, (h, g) in enumerate(zip(work, gaps)):
+        touching = np.flatnonzero((g[j] <= TOUCH_DISTANCE) & ~h.active)
+        for s in touching:
+            h.active[s] = True
+            target, point, normal = info(i, j, s)
+            h.contacts[int(s)] = Contact(i, h.names[s], str(h.finger[s]), target, point, normal, float(-g[j, s]))
+            for d in h.blocks[s]:
+                if h.moving[d]:
+                    h.moving[d] = False
+                    h.stopped[h.model.dof_names[d]] = f"contact:{h.names[s]}"

@@ -1,0 +1,95 @@
+"""`prehension export bvh|csv|gltf|urdf` as real processes on a recording made here."""
+
+from __future__ import annotations
+
+import csv
+import io
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from tests.support.clients import write_recording
+from tests.clients.export.test_bvh import parse_bvh
+
+ACTORS = (("ann", (0.0, 0.0, 0.0), 0.0, 1.75), ("bob", (1.2, 0.4, 0.0), 150.0, 1.6))
+
+
+@pytest.fixture(scope="module")
+def rec(tmp_path_factory):
+    path = tmp_path_factory.mktemp("export") / "two.rec"
+    return path, write_recording(path, actors=ACTORS, n_frames=12, rate_hz=30.0)
+
+
+def test_bvh_one_file_per_actor(run_cli, rec, tmp_path):
+    path, truth = rec
+    res = run_cli("export", "bvh", path, "-o", tmp_path / "m.bvh", "--json")
+    assert res.returncode == 0, res.stderr
+    outputs = [s["output"] for s in res.json()]
+    assert outputs == [str(tmp_path / "m_ann.bvh"), str(tmp_path / "m_bob.bvh")]
+    nodes, _, motion = parse_bvh((tmp_path / "m_bob.bvh").read_text())
+    assert len(motion) == 12
+    # root position channels = bob's base position in BVH axes (x, z, -y)
+    assert motion[0, :3] == pytest.approx([1.2, 0.0, -0.4], abs=1e-6)
+    res = run_cli("export", "bvh", path, "-o", "-", "--actor", "ann", "--scale", "100")
+    assert res.returncode == 0 and res.stdout.startswith("HIERARCHY")
+    nodes, _, _ = parse_bvh(res.stdout)
+    pelvis = [n for n in nodes if n["name"] == "pelvis"][0]
+    assert pelvis["offset"][1] == pytest.approx(100 * truth["ann"][0].joint_offset[0][2], rel=1e-4)
+
+
+def test_csv_columns_and_values(run_cli, rec, tmp_path):
+    path, truth = rec
+    out = tmp_path / "c.csv"
+    res = run_cli("export", "csv", path, "-o", out, "--actor", "bob")
+    assert res.returncode == 0, res.stderr
+    rows = list(csv.reader(io.StringIO(out.read_text())))
+    model, _, q, times = truth["bob"]
+    assert rows[0] == ["time_s", "t_ns"] + [f"bob.{d}" for d in model.dof_names]
+    assert len(rows) == 1 + len(q)
+    values = np.array([[float(v) for v in r[2:]] for r in rows[1:]])
+    assert np.abs(values - q).max() < 1e-3
+    assert [int(r[1]) for r in rows[1:]] == times
+    assert float(rows[2][0]) == pytest.approx(1 / 30, abs=1e-6)
+
+
+def test_gltf_loads_back(run_cli, rec, tmp_path):
+    import trimesh
+
+    path, _ = rec
+    for name in ("s.glb", "s.gltf"):
+        out = tmp_path / name
+        res = run_cli("export", "gltf", path, "-o", out, "--frame", "5", "--json")
+        assert res.returncode == 0, res.stderr
+        scene = trimesh.load(out)
+        names = set(scene.geometry)
+        assert {"cup", "box", "ann.bones", "bob.bones", "ann.sensors", "ann.sensors_active"} <= names
+        # the scene stands upright in Y-up viewers: the cup at world (0.45, -0.2, 0.9)
+        # is at (0.45, 0.9, 0.2)
+        node = [n for n in scene.graph.nodes_geometry if scene.graph[n][1] == "cup"][0]
+        transform, geom = scene.graph[node]
+        centre = (transform @ np.append(scene.geometry[geom].bounds.mean(axis=0), 1.0))[:3]
+        assert centre == pytest.approx([0.45, 0.9, 0.2], abs=1e-3)
+
+
+def test_errors_are_one_line(run_cli, rec, tmp_path):
+    path, _ = rec
+    res = run_cli("export", "bvh", path, "-o", tmp_path / "x.bvh", "--actor", "zed")
+    assert res.returncode == 2 and "unknown actor 'zed'" in res.stderr and "Traceback" not in res.stderr
+    not_rec = tmp_path / "n.rec"
+    not_rec.write_text("hello\n")
+    res = run_cli("export", "csv", not_rec, "-o", "-")
+    assert res.returncode == 2 and "not a prehension recording" in res.stderr
+    res = run_cli("export", "gltf", path, "-o", tmp_path / "x.glb", "--frame", "99")
+    assert res.returncode == 2 and "out of range" in res.stderr
+    res = run_cli("export", "gltf", path, "-o", tmp_path / "x.glb", "--time", "-1")
+    assert res.returncode == 2 and "outside the recording" in res.stderr
+    res = run_cli("export", "csv", path, "-o", "-", "--json")
+    assert res.returncode == 2 and "--json needs -o FILE" in res.stderr
+
+
+def test_urdf_still_works(run_cli, tmp_path):
+    out = tmp_path / "r.urdf"
+    res = run_cli("export", "urdf", "-o", out)
+    assert res.returncode == 0, res.stderr
+    assert ET.parse(out).getroot().tag == "robot"

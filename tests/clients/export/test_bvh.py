@@ -1,0 +1,225 @@
+"""BVH export read back by an independent parser (written here, from the BVH format
+description): joint angles round-trip and the FK of the BVH reproduces the recording."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from prehension.clients.errors import ExportError
+from prehension.clients.export.bvh import bvh_text, euler_zxy
+from prehension.clients.timeline import load_timeline
+from prehension.kinematics.model import build_model
+from tests.support.clients import write_recording
+
+# BVH is Y-up: world (x, y, z) is written (x, z, -y).
+C = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])
+
+
+def parse_bvh(text: str):
+    """Minimal BVH reader: nodes (name, parent, offset, channels) and the motion matrix."""
+    tokens = text.split()
+    pos = 0
+    nodes = []
+
+    def take():
+        nonlocal pos
+        pos += 1
+        return tokens[pos - 1]
+
+    def node(parent, is_end=False):
+        nonlocal pos
+        if is_end:
+            name = f"{nodes[parent]['name']}/end"
+            take()  # "Site"
+        else:
+            name = take()
+        assert take() == "{"
+        entry = {"name": name, "parent": parent, "offset": None, "channels": [], "end": is_end}
+        nodes.append(entry)
+        me = len(nodes) - 1
+        while True:
+            tok = take()
+            if tok == "OFFSET":
+                entry["offset"] = np.array([float(take()) for _ in range(3)])
+            elif tok == "CHANNELS":
+                entry["channels"] = [take() for _ in range(int(take()))]
+            elif tok == "JOINT":
+                node(me)
+            elif tok == "End":
+                node(me, True)
+            elif tok == "}":
+                return
+            else:
+                raise AssertionError(f"unexpected token {tok}")
+
+    assert take() == "HIERARCHY" and take() == "ROOT"
+    node(-1)
+    assert take() == "MOTION" and take() == "Frames:"
+    n_frames = int(take())
+    assert take() == "Frame" and take() == "Time:"
+    frame_time = float(take())
+    n_channels = sum(len(n["channels"]) for n in nodes)
+    values = np.array([float(t) for t in tokens[pos:]])
+    assert values.size == n_frames * n_channels
+    return nodes, frame_time, values.reshape(n_frames, n_channels)
+
+
+def rot(axis: str, deg: float) -> np.ndarray:
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return {"X": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+            "Y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            "Z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+def bvh_fk(nodes, row):
+    """World positions (BVH frame) and local rotations of every node for one frame."""
+    k = 0
+    world_r, world_p, local_r = [], [], []
+    for n in nodes:
+        r = np.eye(3)
+        t = n["offset"].copy()
+        for ch in n["channels"]:
+            v = row[k]
+            k += 1
+            if ch.endswith("rotation"):
+                r = r @ rot(ch[0], v)
+            else:
+                t["XYZ".index(ch[0])] += v
+        if n["parent"] < 0:
+            wr, wp = r, t
+        else:
+            pr, pp = world_r[n["parent"]], world_p[n["parent"]]
+            wr, wp = pr @ r, pp + pr @ t
+        world_r.append(wr)
+        world_p.append(wp)
+        local_r.append(r)
+    return np.array(world_p), local_r
+
+
+def end_site_joint(model, nodes):
+    """Model joint index of every BVH node (End Sites by their parent's leaf sites in order)."""
+    index = {name: j for j, name in enumerate(model.joint_names)}
+    out = {}
+    used: dict[int, int] = {}
+    for i, n in enumerate(nodes):
+        if not n["end"]:
+            out[i] = index.get(n["name"], -1)
+            continue
+        parent_joint = index[nodes[n["parent"]]["name"]]
+        leaves = [j for j, p in enumerate(model.joint_parent) if p == parent_joint
+                  and model.joint_dof[j] < 0 and j not in model.joint_parent]
+        out[i] = leaves[used.get(parent_joint, 0)]
+        used[parent_joint] = used.get(parent_joint, 0) + 1
+    return out
+
+
+ACTORS = (("ann", (0.0, 0.0, 0.0), 0.0, 1.75), ("bob", (1.2, 0.4, 0.0), 150.0, 1.6))
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bvh") / "two.rec"
+    truth = write_recording(path, actors=ACTORS, n_frames=24, rate_hz=30.0)
+    return load_timeline(path), truth
+
+
+@pytest.mark.parametrize("actor", ["ann", "bob"])
+def test_bvh_round_trips_angles_and_positions(recorded, actor):
+    timeline, truth = recorded
+    model, base, q, _ = truth[actor]
+    text, summary = bvh_text(timeline, actor)
+    nodes, frame_time, motion = parse_bvh(text)
+    assert summary["frames"] == len(motion) == len(q)
+    assert frame_time == pytest.approx(1 / 30, rel=1e-6)
+    joint_of = end_site_joint(model, nodes)
+    # every model joint appears once, with its parent relation kept
+    assert sorted(joint_of.values()) == [-1] + list(range(len(model.joint_names)))
+    for i, n in enumerate(nodes):
+        j = joint_of[i]
+        if j >= 0 and n["parent"] > 0:
+            assert joint_of[n["parent"]] == model.joint_parent[j]
+    recorded_joints = np.array([p.joints for p in timeline.postures[actor]], float)
+    worst_pos, worst_angle = 0.0, 0.0
+    for f, row in enumerate(motion):
+        positions, local = bvh_fk(nodes, row)
+        world = positions @ C  # C^T p, row-wise
+        for i, j in joint_of.items():
+            if j >= 0:
+                worst_pos = max(worst_pos, np.abs(world[i] - recorded_joints[f, j]).max())
+            if j < 0 or model.joint_dof[j] < 0:
+                continue
+            d = model.joint_dof[j]
+            axis = model.joint_axis[j]
+            r_body = C.T @ local[i] @ C
+            w = np.array([r_body[2, 1] - r_body[1, 2], r_body[0, 2] - r_body[2, 0], r_body[1, 0] - r_body[0, 1]]) / 2
+            angle = math.degrees(math.atan2(axis @ w, (np.trace(r_body) - 1) / 2))
+            worst_angle = max(worst_angle, abs(angle - q[f, d]))
+            values = nodes_values(nodes, row, i)
+            if model.joint_axis[j][np.argmax(np.abs(model.joint_axis[j]))] ** 2 > 1 - 1e-12:
+                # an axis-aligned DOF sits in one channel, signed; the others are 0
+                nonzero = [v for v in values if v != 0.0]
+                assert len(nonzero) <= 1 and abs(abs(sum(values)) - abs(q[f, d])) < 1e-4
+    assert worst_angle < 1e-3  # degrees (6 decimals in the file, float32 on the wire)
+    assert worst_pos < 2e-5  # metres
+
+
+def nodes_values(nodes, row, i):
+    k = sum(len(n["channels"]) for n in nodes[:i])
+    return list(row[k:k + len(nodes[i]["channels"])])
+
+
+def test_channels_follow_the_axis_table(recorded):
+    timeline, truth = recorded
+    model, _, q, _ = truth["ann"]
+    nodes, _, motion = parse_bvh(bvh_text(timeline, "ann")[0])
+    channels = {n["name"]: n["channels"] for n in nodes}
+    assert channels["body"] == ["Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"]
+    # Blender's importer needs 0 or 3 rotation channels on every joint
+    assert all(c == ["Zrotation", "Xrotation", "Yrotation"] for name, c in channels.items()
+               if name != "body" and not name.endswith("/end"))
+    assert sum(n["end"] for n in nodes) == 13  # head, 2 x (5 tips + hand center)
+    index = {n["name"]: i for i, n in enumerate(nodes)}
+    for joint, channel, sign in (("r_shoulder_flexion", 0, 1), ("l_shoulder_flexion", 0, 1),  # world -Y = BVH +Z
+                                 ("r_clav_rotate", 2, 1), ("l_clav_rotate", 2, -1),  # world +Z = BVH +Y
+                                 ("r_clav_abduct", 1, -1), ("r_index_fl1", 1, -1), ("l_index_fl1", 1, 1)):
+        values = np.array([nodes_values(nodes, row, index[joint]) for row in motion])
+        assert values[:, channel] == pytest.approx(sign * q[:, model.dof(joint)], abs=1e-4)
+        assert np.all(np.delete(values, channel, axis=1) == 0)
+    twist = np.array([nodes_values(nodes, row, index["r_thumb_twist"]) for row in motion])
+    assert np.count_nonzero(np.abs(twist).max(axis=0) > 1e-3) >= 2  # an oblique axis: Euler angles
+
+
+def test_custom_hand_length_offsets_come_from_the_recording(tmp_path):
+    """The model message has no hand length: offsets are measured, not rebuilt."""
+    from prehension.protocol.recording import RecordingWriter
+    from tests.support.clients import base_pose, model_message, motion, posture_message
+
+    model = build_model(1.75, hand_length=0.22)
+    base = base_pose((0.3, 0.0, 0.0), 20)
+    q = motion(model, 5)
+    path = tmp_path / "h.rec"
+    with RecordingWriter(path) as w:
+        w.write_message(model_message("ann", model, base))
+        for i in range(5):
+            w.write_message(posture_message("ann", model, base, q[i], i, 10**18 + i * 10**7))
+    nodes, _, motion_rows = parse_bvh(bvh_text(load_timeline(path), "ann")[0])
+    joints = load_timeline(path).postures["ann"][-1].joints
+    world = bvh_fk(nodes, motion_rows[-1])[0] @ C
+    tip = [i for i, n in enumerate(nodes) if n["name"] == "r_middle_fl3"][0]
+    assert np.abs(world[tip] - joints[model.joint("r_middle_fl3")]).max() < 2e-5
+
+
+def test_euler_zxy_inverts_the_product():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        z, x, y = rng.uniform(-170, 170), rng.uniform(-85, 85), rng.uniform(-170, 170)
+        r = rot("Z", z) @ rot("X", x) @ rot("Y", y)
+        assert np.degrees(euler_zxy(r)) == pytest.approx([z, x, y], abs=1e-9)
+
+
+def test_unknown_actor(recorded):
+    with pytest.raises(ExportError, match="unknown actor 'zed'"):
+        bvh_text(recorded[0], "zed")

@@ -1,0 +1,159 @@
+"""The whole grasp on a standard set: no penetration, fingers touching, force closure."""
+
+import numpy as np
+import pytest
+
+from prehension.server.grasp.pipeline import grasp
+from prehension.kinematics.model import build_model
+from prehension.objects import make_object
+from prehension.server.sensors.closing import PENETRATION_TOLERANCE
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_model()
+
+
+def at(x, y, z):
+    T = np.eye(4)
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+ONE = (0.4, -0.18, 1.0)  # within one hand's reach, right of the body
+TWO = (0.45, 0.0, 1.0)  # in front of the body, for two-hand grasps
+
+HOLDING = [  # (shape, params, position): issue 5's standard set, as benchmarks/grasp_quality.py runs it
+    ("cube", {"size": 0.02}, ONE),
+    ("cube", {"size": 0.04}, ONE),
+    ("cube", {"size": 0.06}, ONE),  # lateral
+    ("cube", {"size": 0.10}, TWO),  # two hands
+    ("sphere", {"radius": 0.005}, ONE),
+    ("sphere", {"radius": 0.01}, ONE),
+    ("sphere", {"radius": 0.02}, ONE),  # tripod
+    ("sphere", {"radius": 0.03}, ONE),
+    ("sphere", {"radius": 0.04}, ONE),
+    ("sphere", {"radius": 0.06}, TWO),  # two hands
+    ("cylinder", {"radius": 0.035, "height": 0.15}, ONE),
+    ("cylinder", {"radius": 0.012, "height": 0.15}, ONE),
+    ("cylinder", {"radius": 0.04, "height": 0.02}, ONE),  # a disc: disk
+    ("frustum", {"bottom_radius": 0.04, "top_radius": 0.012, "height": 0.25}, ONE),
+    ("mesh", {"icosphere_radius": 0.025}, ONE),  # tripod on a mesh
+]
+# Not held: the 8 cm cube, for which Table 1 asks a lateral grip; no posture of this hand
+# opens 8 cm between the thumb pad and the side of the index (docs/sensors.md).
+
+
+def build(shape, params, where):
+    if shape == "mesh":
+        import trimesh
+
+        m = trimesh.creation.icosphere(subdivisions=3, radius=params["icosphere_radius"])
+        return make_object("mesh", {"vertices": m.vertices.tolist(), "faces": m.faces.tolist()}, at(*where))
+    return make_object(shape, params, at(*where))
+
+
+@pytest.mark.parametrize("shape,params,where", HOLDING)
+def test_standard_grasps_hold_without_penetration(model, shape, params, where):
+    obj = build(shape, params, where)
+    out = grasp(model, obj)
+    assert out.reachable
+    assert out.max_penetration() <= PENETRATION_TOLERANCE
+    contacts = out.object_contacts()
+    fingers = {c.finger for c in contacts}
+    if out.decision.strategy == "pinch":
+        assert len(contacts) >= 2 and {"thumb", "index"} <= fingers
+    else:
+        assert len(contacts) >= 3
+    assert out.holds, out.reason
+    if out.decision.strategy in ("tripod", "wrap", "disk"):
+        assert out.quality.force_closure  # hard fingers too, at mu = 0.5
+
+
+@pytest.mark.parametrize("size", [0.058, 0.062])
+@pytest.mark.parametrize("side_y", [-0.18, 0.18])
+def test_lateral_is_thumb_pad_against_the_side_of_the_index(model, size, side_y):
+    """Either hand: the block is held by the thumb's distal phalanx on one face and the
+    index on the opposite face, the index touching with its radial side (the contact
+    normal along the index's flexion axis, not its pad)."""
+    obj = make_object("cube", {"size": size}, at(0.4, side_y, 1.0))
+    out = grasp(model, obj)
+    assert out.decision.strategy == "lateral" and out.holds, out.reason
+    contacts = out.object_contacts()
+    thumb = [c for c in contacts if c.finger == "thumb"]
+    index = [c for c in contacts if c.finger == "index"]
+    assert {c.finger for c in contacts} == {"thumb", "index"}
+    assert any(c.sensor.endswith(("thumb_tip", "thumb_distal_mid")) for c in thumb)
+    pose = out.frames[0].pose
+    thumb_side = -1.0 if out.frames[0].side == "right" else 1.0  # hand-centre Y of the thumb
+    # the index touches the face turned away from the thumb (the object's normal points
+    # away from the thumb, at the index's side), at most near that face's edge; a pad
+    # contact would have its normal along the palm normal (Z)
+    toward_index = np.array([pose[:3, :3].T @ c.normal for c in index])[:, 1] * -thumb_side
+    assert np.all(toward_index > 0.2) and np.any(toward_index > 0.9)
+
+
+def test_strategy_override(model):
+    obj = make_object("sphere", {"radius": 0.02}, at(0.4, -0.18, 1.0))
+    out = grasp(model, obj, strategy="pinch")
+    assert out.decision.strategy == "pinch" and "asked for" in out.decision.reason
+
+
+def test_unreachable_object(model):
+    obj = make_object("sphere", {"radius": 0.02}, at(3.0, 0.0, 1.0))
+    out = grasp(model, obj)
+    assert not out.reachable and not out.holds and out.reason == "unreachable"
+
+
+def test_other_obstacles_are_respected(model):
+    obj = make_object("cylinder", {"radius": 0.035, "height": 0.15}, at(0.4, -0.18, 1.0))
+    wall = make_object("box", {"extents": [0.3, 0.3, 0.01]}, at(0.4, -0.18, 0.915))
+    out = grasp(model, obj, obstacles=[wall], obstacle_names=["table"])
+    assert out.max_penetration() <= PENETRATION_TOLERANCE
+
+
+def test_no_posture_opens_8_cm_between_the_thumb_pad_and_the_side_of_the_index(model):
+    """Why the 8 cm cube is not in HOLDING: over a grid of every thumb (pivot, abduct,
+    fl1) and index (pivot, fl1, fl2, fl3) DOF within its limits, the free gap between the
+    thumb pad (tip, distal sensors) and the nearest index sensor, counted only where the
+    pad lies within 45 degrees of that sensor's radial side, stays below 8 cm (7.7 cm at
+    the extremes: thumb fully opposed and dorsal, index hyperextended at its MCP). When
+    the hand model changes so that this fails, try the 8 cm cube again."""
+    import itertools
+
+    from prehension.kinematics.fk import forward_kinematics, sensor_spheres
+
+    def spheres(values):
+        q = model.rest_posture()
+        q[model.hand_dofs("right")] = 0.0
+        for name, v in values.items():
+            q[model.dof("r_" + name)] = v
+        f = forward_kinematics(model, model.clamp(model.apply_couplings(q)))
+        radial = np.array([f.rotations[j] @ [1.0, 0.0, 0.0] for j in model.sensor_joint])  # body +X: toward the thumb
+        return sensor_spheres(model, f), radial
+
+    def grid(name, step):
+        lo, hi = model.dof_limits[model.dof("r_" + name)]
+        return np.arange(lo, hi + 1e-9, step)
+
+    pad = [model.sensor("r_thumb_tip"), model.sensor("r_thumb_distal_mid")]
+    index = [i for i, n in enumerate(model.sensor_names) if n.startswith("r_index_")]
+    thumbs = np.array([spheres(dict(thumb_pivot=a, thumb_abduct=b, thumb_fl1=c))[0][pad] for a, b, c in
+                       itertools.product(grid("thumb_pivot", 7.5), grid("thumb_abduct", 7.5), grid("thumb_fl1", 5))])
+    fingers = [spheres(dict(index_pivot=a, index_fl1=b, index_fl2=c, index_fl3=d)) for a, b, c, d in
+               itertools.product(grid("index_pivot", 10), grid("index_fl1", 20), grid("index_fl2", 22),
+                                 grid("index_fl3", 45))]
+    centres = np.array([s[index] for s, _ in fingers])  # (p, k, 4)
+    sides = np.array([r[index] for _, r in fingers])  # (p, k, 3)
+    largest = 0.0
+    for t in thumbs:  # (2, 4)
+        v = t[None, :, None, :3] - centres[:, None, :, :3]  # (p, 2, k, 3)
+        dist = np.linalg.norm(v, axis=-1)
+        gap = dist - t[None, :, None, 3] - centres[:, None, :, 3]
+        near = gap.argmin(axis=2)  # (p, 2)
+        cos = np.einsum("pijk,pjk->pij", v, sides) / dist
+        facing = np.take_along_axis(cos, near[..., None], 2)[..., 0] >= np.cos(np.radians(45.0))
+        ok = facing.all(axis=1)
+        if ok.any():
+            largest = max(largest, float(gap.min(axis=(1, 2))[ok].max()))
+    assert 0.06 < largest < 0.08, largest

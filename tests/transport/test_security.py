@@ -1,0 +1,176 @@
+"""CurveZMQ helpers over real TCP sockets on 127.0.0.1: allowed keys work, others get
+nothing through in either direction."""
+
+from __future__ import annotations
+
+import time
+
+import msgpack
+import pytest
+import zmq
+
+from prehension.transport.security import (KeysError, curve_client, curve_server, generate_keys, load_keys,
+                                  stop_authenticator)
+
+
+@pytest.fixture
+def keys(tmp_path):
+    """Server, an allowed 'viewer' and a 'rogue' whose key pair exists but is not allowed."""
+    generate_keys(tmp_path / "keys", ["viewer"])
+    generate_keys(tmp_path / "keys", ["rogue"])
+    (tmp_path / "keys" / "clients" / "rogue.key").unlink()
+    return load_keys(tmp_path / "keys")
+
+
+@pytest.fixture
+def contexts():
+    made = []
+
+    def make() -> zmq.Context:
+        ctx = zmq.Context()
+        made.append(ctx)
+        return ctx
+
+    yield make
+    for ctx in made:
+        stop_authenticator(ctx)
+        ctx.destroy(linger=0)
+
+
+def _recv_within(sock: zmq.Socket, seconds: float) -> list[list[bytes]]:
+    out, end = [], time.monotonic() + seconds
+    while time.monotonic() < end:
+        if sock.poll(20):
+            out.append(sock.recv_multipart())
+    return out
+
+
+def test_layout_and_no_overwrite(tmp_path):
+    written = generate_keys(tmp_path / "k")
+    names = sorted(p.relative_to(tmp_path / "k").as_posix() for p in written)
+    assert names == ["client.key", "client.key_secret", "clients/client.key", "glove.key", "glove.key_secret",
+                     "server.key", "server.key_secret"]
+    assert (tmp_path / "k" / "server.key_secret").stat().st_mode & 0o077 == 0
+    keys = load_keys(tmp_path / "k")
+    assert keys.allowed() == {keys.public("client")}
+    assert keys.allowed("server") == {keys.public("client"), keys.public("server")}
+    before = (tmp_path / "k" / "server.key_secret").read_bytes()
+    generate_keys(tmp_path / "k", ["viewer"])  # adds, keeps the server pair
+    assert (tmp_path / "k" / "server.key_secret").read_bytes() == before
+    assert keys.public("viewer") in keys.allowed()
+    with pytest.raises(KeysError, match="not overwriting"):
+        generate_keys(tmp_path / "k", ["viewer"])
+    with pytest.raises(KeysError, match="bad key name"):
+        generate_keys(tmp_path / "k", ["../x"])
+
+
+def test_load_errors(tmp_path):
+    with pytest.raises(KeysError, match="does not exist"):
+        load_keys(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(KeysError, match="no server.key"):
+        load_keys(tmp_path / "empty")
+    generate_keys(tmp_path / "k")
+    keys = load_keys(tmp_path / "k")
+    with pytest.raises(KeysError, match="cannot read key"):
+        keys.pair("nobody")
+    (tmp_path / "k" / "server.key").unlink()
+    (tmp_path / "k" / "server.key_secret").unlink()
+    (tmp_path / "k" / "server.key_secret").write_text("public-key = \"short\"\n")
+    with pytest.raises(KeysError):
+        load_keys(tmp_path / "k").pair("server")
+
+
+def test_pub_sub_only_allowed_subscriber_receives(keys, contexts, free_tcp_port):
+    server_ctx = contexts()
+    pub = server_ctx.socket(zmq.PUB)
+    curve_server(pub, keys)
+    endpoint = f"tcp://127.0.0.1:{free_tcp_port}"
+    pub.bind(endpoint)
+    subs = {}
+    for name in ("viewer", "rogue"):
+        sub = contexts().socket(zmq.SUB)  # its own context, like its own process
+        curve_client(sub, keys, name)
+        sub.setsockopt(zmq.SUBSCRIBE, b"")
+        sub.connect(endpoint)
+        subs[name] = sub
+    plain = contexts().socket(zmq.SUB)  # no CURVE at all
+    plain.setsockopt(zmq.SUBSCRIBE, b"")
+    plain.connect(endpoint)
+    subs["plain"] = plain
+    got = {name: [] for name in subs}
+    end = time.monotonic() + 2.0
+    i = 0
+    while time.monotonic() < end and len(got["viewer"]) < 20:
+        pub.send_multipart([b"posture/a", msgpack.packb({"v": 1, "i": i})])
+        i += 1
+        for name, sub in subs.items():
+            got[name] += _recv_within(sub, 0.01)
+    assert len(got["viewer"]) >= 20
+    for name in ("rogue", "plain"):
+        got[name] += _recv_within(subs[name], 0.2)
+    assert got["rogue"] == [] and got["plain"] == []
+
+
+def test_router_req_refused_client_changes_nothing(keys, contexts, free_tcp_port):
+    """A toy counter service: 'add' increments; the rogue's adds never arrive."""
+    router = contexts().socket(zmq.ROUTER)
+    curve_server(router, keys)
+    endpoint = f"tcp://127.0.0.1:{free_tcp_port}"
+    router.bind(endpoint)
+    counter = {"n": 0, "requests": 0}
+
+    def serve(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if router.poll(10):
+                *env, payload = router.recv_multipart()
+                counter["requests"] += 1
+                if msgpack.unpackb(payload)["cmd"] == "add":
+                    counter["n"] += 1
+                router.send_multipart([*env, msgpack.packb({"n": counter["n"]})])
+
+    def client(name: str) -> zmq.Socket:
+        req = contexts().socket(zmq.REQ)
+        curve_client(req, keys, name)
+        req.connect(endpoint)
+        return req
+
+    rogue = client("rogue")
+    rogue.send(msgpack.packb({"cmd": "add"}))  # queued; the handshake is refused, so never delivered
+    serve(0.5)
+    assert not rogue.poll(50)
+    viewer = client("viewer")
+    viewer.send(msgpack.packb({"cmd": "get"}))
+    end = time.monotonic() + 3.0
+    while not viewer.poll(0) and time.monotonic() < end:
+        serve(0.05)
+    assert msgpack.unpackb(viewer.recv()) == {"n": 0}
+    assert counter["requests"] == 1  # only the allowed client's request reached the ROUTER
+    viewer.send(msgpack.packb({"cmd": "add"}))
+    end = time.monotonic() + 3.0
+    while not viewer.poll(0) and time.monotonic() < end:
+        serve(0.05)
+    assert msgpack.unpackb(viewer.recv()) == {"n": 1}
+    assert not rogue.poll(50)
+
+
+def test_curve_server_needs_allowed_keys(tmp_path, contexts):
+    generate_keys(tmp_path / "k")
+    (tmp_path / "k" / "clients" / "client.key").unlink()
+    sock = contexts().socket(zmq.PUB)
+    with pytest.raises(KeysError, match="nobody could connect"):
+        curve_server(sock, load_keys(tmp_path / "k"))
+    sock.close(0)
+
+
+def test_one_allow_list_per_context(keys, contexts):
+    ctx = contexts()
+    a, b = ctx.socket(zmq.PUB), ctx.socket(zmq.PUB)
+    curve_server(a, keys)
+    curve_server(b, keys)  # same set: shares the authenticator
+    c = ctx.socket(zmq.PUB)
+    with pytest.raises(KeysError, match="one set of allowed keys"):
+        curve_server(c, keys, identity="viewer", also_allow=("server",))
+    for s in (a, b, c):
+        s.close(0)
