@@ -129,11 +129,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _project_error_root(exc: BaseException) -> type | None:
-    """The project's own exception roots are user-facing errors, not crashes."""
-    for cls in type(exc).__mro__:
-        if cls.__module__.split(".")[0] in {"protocol", "server", "glove_daemon", "clients"} and cls.__name__.endswith("Error"):
-            return cls
-    return None
+    """The project's own exception roots (one per part) are user-facing errors, not
+    crashes. Imported here, on the error path only: --help stays light."""
+    from prehension.clients.errors import ClientError
+    from prehension.glove_daemon.errors import GloveDaemonError
+    from prehension.kinematics.errors import KinematicsError
+    from prehension.objects.errors import ObjectError
+    from prehension.protocol.errors import ProtocolError
+    from prehension.server.errors import ServerError
+    from prehension.transport.errors import TransportError
+
+    roots = (ProtocolError, KinematicsError, ObjectError, TransportError, ServerError, GloveDaemonError, ClientError)
+    return next((root for root in roots if isinstance(exc, root)), None)
 
 
 if __name__ == "__main__":

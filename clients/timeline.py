@@ -217,12 +217,11 @@ def object_mesh(obj: protocol.SceneObject):
     """The world-frame trimesh of a scene object (prehension.objects.make_object with its
     shape, params and pose), or None if it cannot be built here (e.g. a ``mesh`` whose
     ``path`` exists only on the server): logged, the caller draws without it."""
-    from prehension.server.errors import ServerError
-    from prehension.objects import make_object
+    from prehension.objects import ObjectError, make_object
 
     try:
         return make_object(obj.shape, _thaw(obj.params), np.asarray(obj.pose, float)).mesh()
-    except (ServerError, OSError, ValueError) as exc:
+    except (ObjectError, OSError, ValueError) as exc:
         log.warning("object %s (%s) not drawn: %s", obj.name, obj.shape, exc)
         return None
 

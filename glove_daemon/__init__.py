@@ -18,8 +18,7 @@ from prehension.glove_daemon.errors import (
     CalibrationError,
     DeviceUnavailable,
     GloveDaemonError,
-    RecordingError,
     SpecError,
 )
 
-__all__ = ["GloveDaemonError", "SpecError", "CalibrationError", "DeviceUnavailable", "RecordingError"]
+__all__ = ["GloveDaemonError", "SpecError", "CalibrationError", "DeviceUnavailable"]

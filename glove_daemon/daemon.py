@@ -22,7 +22,6 @@ Robustness:
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import logging
 import threading
@@ -30,16 +29,16 @@ import time
 import uuid
 from collections import Counter
 from collections.abc import Callable
-from typing import Any, BinaryIO
-from urllib.parse import urlsplit
+from typing import Any
 
 import numpy as np
 
 from prehension.glove_daemon.calibration import Calibration, PalmSample
 from prehension.glove_daemon.drivers import Driver, Reading
 from prehension.glove_daemon.errors import DeviceUnavailable, GloveDaemonError
+from prehension.protocol.recording import RecordingError, RecordingWriter
 
-__all__ = ["GloveDaemon", "DeviceSupervisor", "RateLimitedWarning", "check_bind", "make_publisher",
+__all__ = ["GloveDaemon", "DeviceSupervisor", "RateLimitedWarning", "make_publisher",
            "DEFAULT_BIND", "DEFAULT_SNDHWM"]
 
 log = logging.getLogger(__name__)
@@ -137,12 +136,13 @@ class GloveDaemon:
         calibration: raw → frame mapping (ignored for replay frames, already calibrated).
         name: glove name, topic ``hand/<name>``.
         send: called with the ``[topic, payload]`` frames of each hand frame.
-        record: binary file receiving each published payload (a recording), or None.
+        record: a :class:`~prehension.protocol.recording.RecordingWriter` receiving each
+            published frame (the project's one recording format), or None.
         tracker_stale_s: a tracker sample older than this is not used.
     """
 
     def __init__(self, glove: Driver, tracker: Driver | None, calibration: Calibration, name: str,
-                 send: Callable[[list[bytes]], Any], record: BinaryIO | None = None,
+                 send: Callable[[list[bytes]], Any], record: RecordingWriter | None = None,
                  tracker_stale_s: float = 0.25, warn_interval_s: float = 5.0) -> None:
         from prehension import protocol
 
@@ -202,9 +202,8 @@ class GloveDaemon:
         self.stats["frames"] += 1
         if self.record is not None:
             try:
-                self.record.write(frames[1])
-                self.record.flush()
-            except OSError as exc:
+                self.record.write(frames[0], frames[1])
+            except (RecordingError, OSError) as exc:
                 log.error("recording stopped: cannot write (%s); still publishing", exc)
                 self.record = None
 
@@ -242,32 +241,6 @@ class GloveDaemon:
                 out[f"{role}_connections"] = sup.connections
                 out[f"{role}_disconnections"] = sup.disconnections
         return out
-
-
-def check_bind(endpoint: str, insecure: bool, keys: str | None = None) -> None:
-    """Refuse to bind a non-loopback address unless ``insecure`` or CURVE ``keys`` (a
-    keys directory) are given. ``ipc://`` and ``inproc://`` are local. Raises GloveDaemonError."""
-    parts = urlsplit(endpoint)
-    if parts.scheme in ("ipc", "inproc"):
-        return
-    if parts.scheme != "tcp" or not parts.netloc:
-        raise GloveDaemonError(f"bind address {endpoint!r} must look like tcp://127.0.0.1:7301")
-    host = parts.netloc.rsplit(":", 1)[0].strip("[]")
-    if host == "localhost":
-        return
-    try:
-        if ipaddress.ip_address(host).is_loopback:
-            return
-    except ValueError:
-        pass  # '*', an interface name or a host name: not provably loopback
-    if keys is not None:
-        return  # make_publisher makes the socket a CURVE server: only allowed keys subscribe
-    if insecure:
-        log.warning("binding %s without authentication (--insecure): anyone who can reach it may subscribe",
-                    endpoint)
-        return
-    raise GloveDaemonError(f"refusing to bind {endpoint}: not a loopback address; give --keys DIR (CURVE, "
-                           "see docs/security.md) or --insecure to publish unauthenticated frames on the network")
 
 
 def make_publisher(endpoint: str, sndhwm: int = DEFAULT_SNDHWM, keys: Any = None,

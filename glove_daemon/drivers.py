@@ -30,7 +30,7 @@ import numpy as np
 
 from prehension.glove_daemon import profiles
 from prehension.glove_daemon.calibration import PalmSample, rotation_from_angles, rotation_from_quaternion
-from prehension.glove_daemon.errors import DeviceUnavailable, RecordingError, SpecError
+from prehension.glove_daemon.errors import DeviceUnavailable, SpecError
 from prehension.glove_daemon.scripted import reach_grasp_release
 from prehension.glove_daemon.packetizers import (
     CyberGlovePacketizer,
@@ -44,7 +44,7 @@ from prehension.glove_daemon.packetizers import (
 from prehension.glove_daemon.spec import GLOVE_SCHEMES, TRACKER_SCHEMES, DeviceSpec
 
 __all__ = ["Reading", "Driver", "SerialDriver", "FiveDT16Driver", "FiveDT5Driver", "CyberGloveDriver",
-           "FastrakDriver", "TextDriver", "SimDriver", "ReplayDriver", "open_driver", "read_recording"]
+           "FastrakDriver", "TextDriver", "SimDriver", "ReplayDriver", "open_driver", "hand_frames"]
 
 log = logging.getLogger(__name__)
 
@@ -407,36 +407,21 @@ class SimDriver(Driver):
         self._open = False
 
 
-def read_recording(path: str | Path) -> list[Any]:
-    """The hand frames (``protocol.Hand``) of a recording file, in order.
+def hand_frames(path: str | Path) -> list[Any]:
+    """The hand frames (``protocol.Hand``) of a recording, in order.
 
-    A recording is the concatenation of the msgpack payloads the daemon published.
-    A damaged tail (the recorder was killed mid-write) ends the list with a warning;
-    a file with no readable frame raises RecordingError.
+    A recording is the project's one format (:mod:`prehension.protocol.recording`), as
+    ``prehension glove --record`` and ``prehension record`` write it; messages other
+    than hand frames are skipped, a torn tail ends the list (logged by the reader).
+    Raises protocol's RecordingError for a missing or foreign file or one without a
+    hand frame.
     """
-    import msgpack
-
     from prehension import protocol
+    from prehension.protocol.recording import RecordingError, read_recording
 
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise RecordingError(f"cannot read recording {path}: {exc.strerror}") from None
-    unpacker = protocol.stream_unpacker(max_size=max(len(data), 1 << 16))
-    unpacker.feed(data)
-    frames = []
-    try:
-        for obj in unpacker:
-            msg = protocol.decode_map(obj)
-            if not isinstance(msg, protocol.Hand):
-                raise RecordingError(f"{path}: frame {len(frames)} is a {type(msg).__name__}, not a hand frame")
-            frames.append(msg)
-    except (protocol.ProtocolError, msgpack.UnpackException, ValueError) as exc:
-        if not frames:
-            raise RecordingError(f"{path} is not a hand recording: {exc}") from None
-        log.warning("%s: recording damaged after frame %d (%s); playing what precedes", path, len(frames), exc)
+    frames = [msg for _, _, msg in read_recording(path) if isinstance(msg, protocol.Hand)]
     if not frames:
-        raise RecordingError(f"{path} holds no frames")
+        raise RecordingError(f"{path} holds no hand frames")
     return frames
 
 
@@ -460,10 +445,12 @@ class ReplayDriver(Driver):
         """Read the recording now (the daemon does, to fail fast on a bad file); the
         number of frames. RecordingError if the file is unusable."""
         if not self._frames:
-            self._frames = read_recording(self.spec.path)
+            self._frames = hand_frames(self.spec.path)
         return len(self._frames)
 
     def open(self) -> None:
+        from prehension.protocol.recording import RecordingError
+
         try:
             self.load()
         except RecordingError as exc:

@@ -7,7 +7,7 @@ that cannot be reached (which the daemon handles by retrying).
 
 from __future__ import annotations
 
-__all__ = ["GloveDaemonError", "SpecError", "CalibrationError", "DeviceUnavailable", "RecordingError"]
+__all__ = ["GloveDaemonError", "SpecError", "CalibrationError", "DeviceUnavailable"]
 
 
 class GloveDaemonError(Exception):
@@ -24,7 +24,3 @@ class CalibrationError(GloveDaemonError):
 
 class DeviceUnavailable(GloveDaemonError):
     """The device cannot be opened or went away (unplugged, pty closed, read error)."""
-
-
-class RecordingError(GloveDaemonError):
-    """A recording file that cannot be read as a sequence of hand frames."""

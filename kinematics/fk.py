@@ -3,6 +3,11 @@
 The joint tree is walked level by level (all joints at the same depth at once), so the
 Python loop runs once per tree depth (~17), not once per joint, and every level is
 one numpy operation over the whole batch of postures.
+
+This is the readable definition, numpy only: clients, the glove daemon and tests use it
+without loading numba. The server's one-posture hot paths call the compiled walk,
+:func:`prehension.server.kernels.fk.forward_kinematics_one`, by name (equal within
+1e-12, tests/server/kernels/test_fk.py).
 """
 
 from __future__ import annotations
@@ -80,11 +85,6 @@ def forward_kinematics(model: ActorModel, q_deg: np.ndarray, base: np.ndarray | 
         raise ModelError(f"posture must have {model.n_dofs} values in its last axis, got shape {q.shape}")
     if not np.all(np.isfinite(q)):
         raise ModelError("posture contains non-finite values")
-    if q.ndim == 1 and (base is None or np.ndim(base) == 2):
-        # one posture: the compiled walk (server/kernels/fk.py) is ~5x faster than numpy here
-        from prehension.server.kernels.fk import forward_kinematics_one
-
-        return forward_kinematics_one(model, q, base)
     plan = _plan(model)
     batch = q.shape[:-1]
     angles = np.concatenate([np.radians(q), np.zeros(batch + (1,))], axis=-1)[..., plan.dof_of_joint]

@@ -32,7 +32,7 @@ from typing import Iterable
 import numpy as np
 
 from prehension.kinematics import anthropometry as A
-from prehension.server.errors import ServerError
+from prehension.kinematics.errors import ModelError
 
 SIDES = ("right", "left")
 PREFIX = {"right": "r_", "left": "l_"}
@@ -80,10 +80,6 @@ NATURAL_ARM_DEG = {
 
 _MIRROR = np.diag([1.0, -1.0, 1.0])
 _X, _Y, _Z = np.eye(3)
-
-
-class ModelError(ServerError):
-    """Bad model parameters or an unknown DOF, joint or sensor name."""
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ def make_object(shape: str, params: Mapping[str, Any], pose: Any = None, *, _dep
              mesh {path} or {vertices, faces}, composite {parts: [{shape, params, pose}]};
              lengths in metres.
     pose   : 4×4 local→world rigid transform (list of rows or array); identity if None.
-    Raises ObjectError (a ServerError) for an unknown shape, missing/unknown/wrong-typed
+    Raises ObjectError for an unknown shape, missing/unknown/wrong-typed
     params, non-positive or non-finite sizes, a bad pose, or a missing/broken/empty mesh.
     """
     if not isinstance(shape, str):

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 import trimesh
 
-from prehension.server.errors import ServerError
+from prehension.objects.errors import ObjectError
 
 # Tolerances, gathered in one place (metres unless said otherwise).
 # Below this length a difference vector has no usable direction, so normals fall back to
@@ -31,11 +31,6 @@ VISIBILITY_EPS = 1e-9
 
 _IDENTITY = np.eye(4)
 _IDENTITY.flags.writeable = False
-
-
-class ObjectError(ServerError):
-    """A broken contract when making or querying an object: unknown shape, bad params, bad
-    pose, an unreadable or empty mesh file, points of the wrong shape or non-finite."""
 
 
 @dataclass(frozen=True)

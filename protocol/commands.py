@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Callable, ClassVar, Mapping
 
-from prehension.server.errors import ServerError
+from prehension.protocol.errors import CommandError
 
 log = logging.getLogger(__name__)
 
@@ -63,19 +63,6 @@ IDENTITY_POSE: tuple[tuple[float, ...], ...] = (
 
 Pose = tuple[tuple[float, float, float, float], ...]
 Vec3 = tuple[float, float, float]
-
-
-class CommandError(ServerError):
-    """A command that cannot be accepted; ``code`` is ``unknown_command`` or ``bad_request``."""
-
-    def __init__(self, code: str, message: str):
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-    def to_error(self) -> dict[str, str]:
-        """The reply's ``error`` map: ``{"code": ..., "message": ...}``."""
-        return {"code": self.code, "message": self.message}
 
 
 class _Bad(Exception):
@@ -714,21 +701,11 @@ class RunScenario(Command):
     summary: ClassVar[str] = "load a scenario file's content into the scene and play its timeline"
     scenario: str
     filename: str = "<scenario>"
-    parsed: Any = field(default=None, compare=False, repr=False)
     FIELDS: ClassVar[tuple[Field, ...]] = (
         Field("scenario", "scenario", lambda v, p: _text(v, p, MAX_SCENARIO_BYTES),
               doc="the TOML text of a scenario file (docs/scenarios.md), at most 1 MiB"),
         Field("filename", "filename", lambda v, p: _text(v, p, 512), "<scenario>", "name used in error messages"),
     )
-
-    def _check(self) -> None:
-        # Validated at once, so a bad file is a bad_request with FILE:LINE, not a late failure.
-        from prehension.server.scenario.file import ScenarioError, parse_scenario
-
-        try:
-            object.__setattr__(self, "parsed", parse_scenario(self.scenario, self.filename))
-        except ScenarioError as exc:
-            raise _Bad("scenario", f"is not a valid scenario: {exc}") from None
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ __all__ = [
     "ValidationError",
     "UnsupportedVersion",
     "MessageTooLarge",
+    "CommandError",
 ]
 
 
@@ -77,3 +78,16 @@ class MessageTooLarge(ProtocolError):
     """A frame is larger than the configured size limit; nothing of it was parsed."""
 
     default_reason = "too_large"
+
+
+class CommandError(ProtocolError):
+    """A command that cannot be accepted (:mod:`prehension.protocol.commands`): ``code``
+    is ``unknown_command`` or ``bad_request``, ``message`` names the field."""
+
+    def __init__(self, code: str, message: str):
+        super().__init__(message)
+        self.code = code
+
+    def to_error(self) -> dict[str, str]:
+        """The reply's ``error`` map: ``{"code": ..., "message": ...}``."""
+        return {"code": self.code, "message": self.message}

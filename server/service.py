@@ -32,8 +32,9 @@ from prehension.transport.security import KeysError
 from prehension.protocol import ProtocolError
 from prehension.protocol import commands as cs
 from prehension.server import snapshot as sn
-from prehension.server.errors import ServerError
+from prehension.server.errors import REQUEST_ERRORS, ServerError
 from prehension.server.live.mapping import GloveMapping, GloveMappingError
+from prehension.server.scenario.file import ScenarioError, parse_scenario
 from prehension.server.scene import Scene, SceneError
 
 log = logging.getLogger(__name__)
@@ -61,18 +62,6 @@ _EVENTS, _POLLIN = int(zmq.EVENTS), int(zmq.POLLIN)
 
 class ServiceError(ServerError):
     """Bad service configuration (an unusable endpoint, a refused bind)."""
-
-
-def check_bind(endpoint: str, insecure: bool, keys: Any = None) -> None:
-    """Refuse binding a non-loopback address without keys, unless ``insecure``."""
-    if not endpoint.startswith("tcp://"):
-        return
-    host = endpoint[len("tcp://"):].rsplit(":", 1)[0].strip("[]")
-    if host in ("127.0.0.1", "localhost", "::1") or host.startswith("127."):
-        return
-    if keys is None and not insecure:
-        raise ServiceError(f"refusing to bind {endpoint} without CURVE keys: use --keys DIR, or --insecure "
-                           "to accept unauthenticated clients on that network")
 
 
 class _RateLimitedLog:
@@ -123,7 +112,7 @@ class MotionServer:
         if not rate > 0:
             raise ServiceError("rate must be > 0")
         for ep in (bind_pub, bind_cmd):
-            check_bind(ep, insecure, keys)
+            security.check_bind(ep, insecure, keys)
         self.keys = keys
         self.rate = float(rate)
         self.max_size = max_size
@@ -272,7 +261,7 @@ class MotionServer:
         self._run_timeline()
         try:
             self.scene.step(dt)
-        except ServerError as exc:  # a scene bug must not stop the service
+        except REQUEST_ERRORS as exc:  # a scene bug must not stop the service
             self._limit.warn("step", "scene step failed: %s", exc)
             self.drops["scene_step_error"] += 1
         self._keep_snapshot()  # before the waits' replies and the events: a hold is on disk first
@@ -531,7 +520,7 @@ class MotionServer:
             code = getattr(exc, "code", "bad_request")
             self.counts[f"error_{code}"] += 1
             return protocol.Reply.failure(request.id, code, getattr(exc, "message", str(exc)))
-        except ServerError as exc:
+        except REQUEST_ERRORS as exc:
             return protocol.Reply.failure(request.id, "bad_request", str(exc))
         except Exception as exc:  # never let one command take the service down
             log.exception("command %s failed", request.cmd)
@@ -571,7 +560,10 @@ class MotionServer:
                     g.attached = None
             return {"detached": detached}
         if isinstance(c, cs.RunScenario):
-            scenario = c.parsed
+            try:
+                scenario = parse_scenario(c.scenario, c.filename)
+            except ScenarioError as exc:
+                raise ServiceError(f"run_scenario: field 'scenario' is not a valid scenario: {exc}") from None
             for setup in scenario.setup_commands():
                 self.scene.apply(setup)
             t0 = self.scene.time
@@ -594,7 +586,7 @@ class MotionServer:
             _, command = self.timeline.pop(0)
             try:
                 self.scene.apply(command)
-            except ServerError as exc:
+            except REQUEST_ERRORS as exc:
                 self._event(protocol.Event("error", time.time_ns(),
                                                           {"cmd": command.cmd, "message": str(exc)}))
 

@@ -37,7 +37,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from prehension.protocol import commands as cs
-from prehension.server.errors import ServerError
+from prehension.server.errors import REQUEST_ERRORS, ServerError
 from prehension.kinematics.model import SIDES
 
 log = logging.getLogger(__name__)
@@ -209,14 +209,14 @@ def restore(scene, snapshot: Mapping[str, Any]) -> Restored:
             a.q = a.model.clamp(q)
             a.refresh()
             out.actors += 1
-        except (KeyError, TypeError, ServerError) as exc:
+        except (KeyError, TypeError, *REQUEST_ERRORS) as exc:
             out.skipped.append(f"actor {_label(rec)}: {_reason(exc)}")
     for rec in _records(snapshot, "objects", out):
         try:
             args = {"name": rec["name"], "shape": rec["shape"], "params": rec["params"], "pose": rec["pose"]}
             scene.apply(cs.parse_command("add_object", args))
             out.objects += 1
-        except (KeyError, TypeError, ServerError) as exc:
+        except (KeyError, TypeError, *REQUEST_ERRORS) as exc:
             out.skipped.append(f"object {_label(rec)}: {_reason(exc)}")
     for rec in _records(snapshot, "holds", out):
         name = rec.get("object")
@@ -236,7 +236,7 @@ def restore(scene, snapshot: Mapping[str, Any]) -> Restored:
                                    home=_optional_vector(h.get("home"), 11, "home"),
                                    pre=_optional_vector(h.get("pre"), 11, "pre"), active=active)
                 out.holds += 1
-            except (KeyError, TypeError, ServerError, SceneError) as exc:
+            except (KeyError, TypeError, *REQUEST_ERRORS) as exc:
                 who = f"{h.get('actor')}/{h.get('side')}" if isinstance(h, Mapping) else repr(h)
                 out.skipped.append(f"hold of {name!r} by {who}: {_reason(exc)}")
     for rec in _records(snapshot, "gloves", out):

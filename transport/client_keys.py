@@ -1,6 +1,7 @@
 """CurveZMQ for the client roles (``record``, ``view text``, ``view web``, ``ctl``,
-``render --server``): the ``--keys DIR [--key-name NAME]`` options, loading them once,
-and the hint a client prints when nothing answers.
+``render --server``): loading ``--keys DIR [--key-name NAME]`` once (the options
+themselves are :func:`prehension.options.add_key_arguments`), and the hint a client
+prints when nothing answers.
 
 The keys themselves are handled by :mod:`prehension.transport.security` (the one module that
 knows about keys and ZAP); this module only turns the options into a
@@ -10,29 +11,14 @@ A client whose key the server does not allow (or a plain client talking to a key
 server, or a keyed client talking to a plain one) never sees an error: the handshake
 fails and the socket stays silent. So every client's timeout message carries
 :func:`silence_hint`, which names the file to check.
-
-This module imports nothing heavy (``prehension.transport.security`` imports zmq only inside
-its functions), so parsers can use :func:`add_arguments` cheaply.
 """
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ClientKeys", "add_arguments", "load_client_keys", "silence_hint"]
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--keys DIR`` and ``--key-name NAME`` (default ``client``) to ``parser``."""
-    from prehension.transport.security import CLIENT_IDENTITY
-
-    parser.add_argument("--keys", metavar="DIR", default=None,
-                        help="CurveZMQ keys (prehension keys generate DIR, docs/security.md): connect as a "
-                             "CURVE client with DIR/NAME.key_secret and the server's DIR/server.key")
-    parser.add_argument("--key-name", default=CLIENT_IDENTITY, metavar="NAME",
-                        help="this client's identity in --keys DIR (default %(default)s)")
+__all__ = ["ClientKeys", "load_client_keys", "silence_hint"]
 
 
 @dataclass(frozen=True)

@@ -24,11 +24,15 @@ Only this module imports ``zmq.auth``; sockets come from the caller. Errors are
 
 from __future__ import annotations
 
+import ipaddress
 import logging
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import urlsplit
 from typing import Any
+
+from prehension.transport.errors import BindError, KeysError
 
 log = logging.getLogger(__name__)
 
@@ -41,10 +45,6 @@ ZAP_DOMAIN = "*"
 
 __all__ = ["KeysError", "KeyPair", "Keys", "load_keys", "generate_keys", "curve_server", "curve_client",
            "stop_authenticator", "SERVER_IDENTITY", "DAEMON_IDENTITY", "CLIENT_IDENTITY", "ALLOWED_DIR"]
-
-
-class KeysError(Exception):
-    """A keys directory or key file that cannot be used (the message says which and why)."""
 
 
 @dataclass(frozen=True)
@@ -235,3 +235,33 @@ def daemon_identity(keys: Keys, glove: str) -> str:
     if (keys.directory / f"{glove}.key").exists() or (keys.directory / f"{glove}.key_secret").exists():
         return glove
     return DAEMON_IDENTITY
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and loopback IP literals; any other name or address
+    (including the wildcards ``0.0.0.0`` and ``*``) may be reachable from other hosts."""
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def check_bind(endpoint: str, insecure: bool, keys: Any = None) -> None:
+    """The one bind rule of every role: refuse to bind a non-loopback address unless
+    CURVE ``keys`` are given (only allowed keys may then connect) or ``insecure``.
+    ``ipc://`` and ``inproc://`` are local. Raises :class:`BindError`."""
+    parts = urlsplit(endpoint)
+    if parts.scheme in ("ipc", "inproc"):
+        return
+    if parts.scheme != "tcp" or not parts.netloc:
+        raise BindError(f"bind address {endpoint!r} must look like tcp://127.0.0.1:7301")
+    if is_loopback(parts.netloc.rsplit(":", 1)[0]) or keys is not None:
+        return
+    if insecure:
+        log.warning("binding %s without authentication (--insecure): anyone who can reach it may connect",
+                    endpoint)
+        return
+    raise BindError(f"refusing to bind {endpoint}: not a loopback address; give --keys DIR (CURVE, "
+                    "see docs/security.md) or --insecure to accept unauthenticated peers on that network")

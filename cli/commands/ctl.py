@@ -10,7 +10,7 @@ import argparse
 import os
 import sys
 
-from prehension.transport.client_keys import add_arguments as add_key_arguments
+from prehension.options import add_key_arguments
 from prehension.cli import CliError, positive_float, print_json
 
 DEFAULT_SERVER = "tcp://127.0.0.1:7303"

@@ -84,8 +84,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _logging(level: str) -> None:
-    logging.basicConfig(level=getattr(logging, level.upper()), stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    from prehension.options import setup_logging
+
+    setup_logging(level, "glove")
 
 
 def _stop_on_signals(stop: threading.Event) -> None:
@@ -115,7 +116,8 @@ def run_daemon(args: argparse.Namespace) -> int:
     _logging(args.log_level)
     from prehension.glove_daemon import GloveDaemonError
     from prehension.glove_daemon.calibration import default_calibration, load_calibration
-    from prehension.glove_daemon.daemon import GloveDaemon, check_bind, make_publisher
+    from prehension.glove_daemon.daemon import GloveDaemon, make_publisher
+    from prehension.transport.security import check_bind
 
     keys = None
     if args.keys:
@@ -144,10 +146,12 @@ def run_daemon(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     record = None
     if args.record:
+        from prehension.protocol.recording import RecordingError, RecordingWriter
+
         try:
-            record = open(args.record, "wb")
-        except OSError as exc:
-            raise CliError(f"cannot write {args.record}: {exc.strerror}") from None
+            record = RecordingWriter(args.record, meta={"source": "glove", "glove": args.name}, overwrite=True)
+        except RecordingError as exc:
+            raise CliError(str(exc)) from None
     try:
         try:
             sock, send = make_publisher(args.bind, args.sndhwm, keys, args.key_name)

@@ -22,13 +22,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from prehension.server.errors import ServerError
+    from prehension.server.errors import REQUEST_ERRORS
     from prehension.server.grasp.pipeline import grasp
 
     model, obj, _ = build_scene(args)
     try:
         out = grasp(model, obj, strategy=args.strategy, sides=sides_for(args), part=args.part, mu=args.mu)
-    except ServerError as exc:
+    except REQUEST_ERRORS as exc:
         raise CliError(str(exc)) from None
     data = out.to_dict()
     data["object"] = obj.describe()

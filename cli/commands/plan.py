@@ -55,7 +55,7 @@ def build_scene(args: argparse.Namespace):
     """(model, object, decision measures) from the parsed arguments; CliError on bad input."""
     import numpy as np
 
-    from prehension.server.errors import ServerError
+    from prehension.server.errors import REQUEST_ERRORS
     from prehension.server.grasp.decision import HandMeasures
     from prehension.kinematics.model import build_model
     from prehension.objects import make_object
@@ -70,7 +70,7 @@ def build_scene(args: argparse.Namespace):
             pose[:3, :3] = rpy_to_matrix(*args.rpy)
             pose[:3, 3] = args.position if args.position is not None else (0.40, -0.15, 0.57 * model.height)
         obj = make_object(args.shape, object_params(args), pose)
-    except ServerError as exc:
+    except REQUEST_ERRORS as exc:
         raise CliError(str(exc)) from None
     return model, obj, HandMeasures.from_model(model)
 
@@ -88,7 +88,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from prehension.server.errors import ServerError
+    from prehension.server.errors import REQUEST_ERRORS
     from prehension.server.grasp.decision import decide
     from prehension.server.grasp.frame import FrameSearch
 
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         search = FrameSearch(model)
         frames = search.plan(obj, decision, model.rest_posture(), sides_for(args))
         elapsed = time.perf_counter() - t0
-    except ServerError as exc:
+    except REQUEST_ERRORS as exc:
         raise CliError(str(exc)) from None
     data = {"object": {"shape": obj.shape, "params": obj.to_params(), "pose": obj.pose.tolist()},
             "decision": decision.to_dict(), "frames": [f.to_dict() for f in frames],

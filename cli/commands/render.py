@@ -6,7 +6,7 @@ import argparse
 import re
 import sys
 
-from prehension.transport.client_keys import add_arguments as add_key_arguments
+from prehension.options import add_key_arguments
 from prehension.cli import CliError, positive_float, print_json
 
 

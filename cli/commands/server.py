@@ -78,7 +78,9 @@ def _config_bool(cfg: dict, key: str, path: str | None) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s server %(levelname)s %(message)s")
+    from prehension.options import setup_logging
+
+    setup_logging(args.log_level, "server")
     if args.compile_only:
         import time
 
@@ -92,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     settings = _settings(args)
     from prehension import protocol
-    from prehension.server.errors import ServerError
+    from prehension.server.errors import REQUEST_ERRORS
     from prehension.server.scenario.file import load_scenario
     from prehension.server.service import MotionServer
 
@@ -102,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             scenario = load_scenario(settings["scenario"])
         except OSError as exc:
             raise CliError(f"cannot read {settings['scenario']}: {exc.strerror}") from None
-        except ServerError as exc:
+        except REQUEST_ERRORS as exc:
             raise CliError(str(exc)) from None
     keys = None
     if settings["keys"]:
@@ -115,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         service = MotionServer(bind_pub=settings["bind_pub"], bind_cmd=settings["bind_cmd"],
                                gloves=settings["gloves"], rate=settings["rate"], insecure=settings["insecure"],
                                keys=keys, snapshot=settings["snapshot"])
-    except ServerError as exc:
+    except REQUEST_ERRORS as exc:
         raise CliError(str(exc)) from None
     restored = service.restored
     if scenario is not None and restored is not None and (restored.actors or restored.objects):

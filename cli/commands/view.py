@@ -1,9 +1,7 @@
 """`prehension view text|web`: the viewer clients.
 
-``text`` is the terminal monitor (clients/monitor.py). ``web`` is the browser viewer in
-``prehension.clients.web``: its options come from ``prehension.clients.web.add_arguments(parser)`` and it runs
-``prehension.clients.web.run(args)`` (that package imports nothing heavy, so asking it for its
-options costs nothing).
+``text`` is the terminal monitor (clients/monitor.py). ``web`` serves the browser
+viewer of :mod:`prehension.clients.web` (its gateway and page).
 """
 
 from __future__ import annotations
@@ -11,10 +9,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from prehension.transport.client_keys import add_arguments as add_key_arguments
 from prehension.cli import CliError, positive_float
+from prehension.options import LOG_LEVELS, add_key_arguments
 
 DEFAULT_SERVER = "tcp://127.0.0.1:7302"
+DEFAULT_HTTP = "127.0.0.1:7380"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -42,16 +41,72 @@ def configure(parser: argparse.ArgumentParser) -> None:
     web = sub.add_parser("web", help="serve a page that draws the actors in 3-D",
                          description="Subscribe to the server and serve a web page drawing every actor "
                                      "in 3-D (offline, no CDN).")
-    import prehension.clients.web  # light: argparse only until run  # MOVE: check uses
-
-    prehension.clients.web.add_arguments(web)
+    web.add_argument("--server", default=DEFAULT_SERVER, metavar="ENDPOINT",
+                     help="the motion server's PUB endpoint (default %(default)s)")
+    web.add_argument("--http", default=DEFAULT_HTTP, metavar="HOST:PORT",
+                     help="address of the page and its WebSocket (default %(default)s)")
+    web.add_argument("--insecure", action="store_true",
+                     help="allow --http on a non-loopback address (no authentication, no TLS)")
+    web.add_argument("--allow-any-origin", action="store_true",
+                     help="accept WebSocket connections from pages served elsewhere")
+    web.add_argument("--max-size", type=int, default=None, metavar="BYTES",
+                     help="largest server message accepted (default: the protocol's 1 MiB)")
+    web.add_argument("--log-level", default="info", choices=LOG_LEVELS)
+    add_key_arguments(web)
     web.set_defaults(run=run_web)
 
 
 def run_web(args: argparse.Namespace) -> int:
-    import prehension.clients.web  # MOVE: check uses
+    """Serve the web viewer until SIGINT or SIGTERM; 0 after a clean stop."""
+    import asyncio
+    import signal
 
-    return int(prehension.clients.web.run(args) or 0)
+    from prehension import protocol
+    from prehension.clients.web.gateway import Gateway, parse_http_address
+    from prehension.clients.web.state import WebError
+    from prehension.options import setup_logging
+    from prehension.transport.client_keys import load_client_keys
+    from prehension.transport.errors import KeysError
+    from prehension.transport.security import is_loopback
+
+    setup_logging(args.log_level, "web")
+    try:
+        host, port = parse_http_address(args.http)
+    except WebError as exc:
+        raise CliError(str(exc)) from None
+    if not is_loopback(host) and not args.insecure:
+        # --keys does not change this: CURVE protects the ZeroMQ hop, the page and its
+        # WebSocket are still plain HTTP without authentication.
+        raise CliError(f"--http {args.http} is reachable from other hosts and the viewer has no "
+                       "authentication (--keys secures only the ZeroMQ side); bind a loopback address "
+                       "(127.0.0.1) or add --insecure")
+    max_size = args.max_size if args.max_size is not None else protocol.DEFAULT_MAX_SIZE
+    if max_size <= 0:
+        raise CliError("--max-size must be > 0")
+    try:
+        keys = load_client_keys(args.keys, args.key_name)
+    except KeysError as exc:
+        raise CliError(str(exc)) from None
+    gateway = Gateway(args.server, host, port, max_size=max_size,
+                      allow_remote_origins=args.allow_any_origin, keys=keys)
+
+    def ready(bound: int) -> None:
+        shown = f"[{host}]" if ":" in host else host
+        curve = f", CURVE key {args.key_name}" if keys is not None else ""
+        print(f"web viewer: http://{shown}:{bound}/ (server {args.server}{curve})", flush=True)
+
+    async def serve() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        await gateway.run(stop, ready)
+
+    try:
+        asyncio.run(serve())
+    except WebError as exc:
+        raise CliError(str(exc)) from None
+    return 0
 
 
 def run_text(args: argparse.Namespace) -> int:

@@ -25,7 +25,6 @@ from __future__ import annotations
 import asyncio
 import http
 import importlib.resources
-import ipaddress
 import json
 import logging
 import socket
@@ -96,17 +95,6 @@ def parse_http_address(text: str) -> tuple[str, int]:
     if not 0 <= port <= 65535:
         raise WebError(f"--http port out of range: {port}")
     return host, port
-
-
-def is_loopback(host: str) -> bool:
-    """True for ``localhost`` and loopback IP literals; any other name or address
-    (including the wildcard ``0.0.0.0``) may be reachable from other hosts."""
-    if host.lower() == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 def _load_static() -> dict[str, tuple[bytes, str]]:

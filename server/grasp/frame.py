@@ -28,7 +28,8 @@ from prehension.server.grasp.decision import GraspDecision, bounding_primitive
 from prehension.server.ik import ArmIK, IKResult
 from prehension.server.sensors.proximity import bounding_object, sphere_query
 from prehension.server.kernels.primitives import primitive_spec, spheres_collide
-from prehension.kinematics.fk import forward_kinematics, sensor_spheres
+from prehension.server.kernels.fk import forward_kinematics_one
+from prehension.kinematics.fk import sensor_spheres
 from prehension.kinematics.model import PREFIX, ActorModel
 from prehension.server.grasp.strategies import get_strategy, preshape
 
@@ -92,7 +93,7 @@ def hand_shape(model: ActorModel, side: str, strategy_name: str) -> _HandShape:
 
     strategy = get_strategy(strategy_name)
     q = preshape(model, side, strategy, model.rest_posture())
-    f = forward_kinematics(model, q)
+    f = forward_kinematics_one(model, q)
     hc = model.hand_center_joint(side)
     R, p = f.rotations[hc], f.positions[hc]
     spheres = sensor_spheres(model, f)
@@ -260,7 +261,7 @@ class FrameSearch:
     def plan(self, obj, decision: GraspDecision, q_current: np.ndarray, sides: tuple[str, ...] | None = None,
              check_ik: bool = True) -> list[GraspFrame]:
         """Frames for the hands the decision asks for (or ``sides``); world poses."""
-        frames_now = forward_kinematics(self.model, q_current, self.base)
+        frames_now = forward_kinematics_one(self.model, q_current, self.base)
         if sides is None:
             sides = ("right", "left") if decision.hands == 2 else (self._nearest_side(obj, frames_now),)
         shape, params, vol_pose = _grasp_volume(obj, decision)

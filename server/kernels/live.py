@@ -20,7 +20,7 @@ from numba import njit
 from prehension.server.kernels import fk as fk_kernel
 
 from prehension.server.kernels import ik as ik_kernel
-from prehension.server.live.mapping import _glove_goal
+from prehension.server.kernels.glove import glove_goal
 from prehension.server.kernels.hand import place_joint, place_sensor
 from prehension.server.kernels.primitives import _local
 
@@ -325,11 +325,11 @@ def glove_step(
         reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use, act_bounds, vol_use,
         vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use, tol, fractions, touch_distance):
     """One glove frame from its 16 values to the hand's new state in one compiled call:
-    the mapping (``glove_mapping._glove_goal``: body-frame target, finger goal,
+    the mapping (``kernels.glove.glove_goal``: body-frame target, finger goal,
     couplings, limits) then :func:`live_step`. ``values`` must be finite (the caller
     checks: GloveMapping.check_values). Returns (goal posture, openness, *live_step's
     results)."""
-    target, goal, openness, _ = _glove_goal(values, q, m_dofs, m_ends, m_ratio, m_cpl_dst, m_cpl_src, m_cpl_ratio,
+    target, goal, openness, _ = glove_goal(values, q, m_dofs, m_ends, m_ratio, m_cpl_dst, m_cpl_src, m_cpl_ratio,
                                             m_lo, m_hi, m_offset, m_identity, fingers)
     q2, ik, state, touching, stage, near = live_step(
         c_dofs, c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper, c_natural, target,

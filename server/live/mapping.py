@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from prehension.server.errors import ServerError
 from prehension.kinematics.model import FINGER_NAMES, LIMITS_DEG
 from prehension.kinematics.spatial import rpy_to_matrix
+from prehension.server.kernels.glove import glove_goal
 
 FL3_PER_FL2 = 2.0 / 3.0
 FINGER_ORDER = ("thumb",) + FINGER_NAMES  # the glove frame's order (DESIGN.md)
@@ -83,12 +83,12 @@ class GloveMapping:
         service's glove frames take the same kernel inside ``live_kernel.glove_step``.
         GloveMappingError for values of a wrong shape or not finite."""
         values = check_values(values)
-        target, goal, openness, _ = _glove_goal(values, np.asarray(q, float), *self.kernel_tables(model, side),
+        target, goal, openness, _ = glove_goal(values, np.asarray(q, float), *self.kernel_tables(model, side),
                                                 fingers)
         return target, (goal if fingers else None), openness
 
     def kernel_tables(self, model, side: str) -> tuple:
-        """``_glove_goal``'s arguments after (values, q) for ``model``'s hand ``side``:
+        """``glove_goal``'s arguments after (values, q) for ``model``'s hand ``side``:
         built once per model and side."""
         key = (id(model), side)
         t = self._tables.get(key)
@@ -141,7 +141,7 @@ _DRIVEN_BY_FINGER = tuple(tuple(f"{finger}_fl{k}" for k in (1, 2, 3)) for finger
 
 
 def _goal_tables(model, side: str, ratio: float) -> tuple:
-    """``_glove_goal``'s per-model tables for one side: the 15 driven DOF indices
+    """``glove_goal``'s per-model tables for one side: the 15 driven DOF indices
     (fl1, fl2, fl3 per finger in glove order), their flexed ends, the fl3 ratio, the
     couplings (destination, source, ratio) and the DOF limits."""
     from prehension.kinematics.model import PREFIX
@@ -152,45 +152,6 @@ def _goal_tables(model, side: str, ratio: float) -> tuple:
     return (dofs, ends, float(ratio), np.array([c[0] for c in cpl], np.int64), np.array([c[1] for c in cpl], np.int64),
             np.array([c[2] for c in cpl], float), np.ascontiguousarray(model.dof_limits[:, 0], dtype=float),
             np.ascontiguousarray(model.dof_limits[:, 1], dtype=float))
-
-
-@njit(cache=True)
-def _glove_goal(values, q, dofs, ends, ratio, cpl_dst, cpl_src, cpl_ratio, lo, hi, offset, identity, fingers):
-    """The body-frame hand-center target, posture goal, openness and "all finite" of
-    one glove frame (GloveMapping.body_goal): the arithmetic of _target and _flexion,
-    ActorModel.apply_couplings and clamp, compiled."""
-    total = 0.0
-    for i in range(16):
-        total += values[i]
-    target = np.eye(4)
-    goal = q.copy()
-    if not np.isfinite(total):
-        return target, goal, 0.0, False
-    d2r = np.pi / 180.0
-    r, p, y = values[15] * d2r, values[14] * d2r, values[13] * d2r  # roll, elevation, azimuth (Z-Y-X)
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    palm = np.eye(4)
-    palm[0, 0], palm[0, 1], palm[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
-    palm[1, 0], palm[1, 1], palm[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
-    palm[2, 0], palm[2, 1], palm[2, 2] = -sp, cp * sr, cp * cr
-    palm[0, 3], palm[1, 3], palm[2, 3] = values[10], values[11], values[12]
-    target = palm if identity else palm @ offset
-    clipped_sum = 0.0
-    for k in range(5):
-        c1 = min(90.0, max(0.0, float(values[2 * k])))
-        c2 = min(90.0, max(0.0, float(values[2 * k + 1])))
-        clipped_sum += c1 + c2
-        if fingers:
-            fl2 = c2 / 90.0 * ends[k, 1]
-            goal[dofs[k, 0]] = c1 / 90.0 * ends[k, 0]
-            goal[dofs[k, 1]] = fl2
-            goal[dofs[k, 2]] = max(ends[k, 2], min(0.0, ratio * fl2))
-    if fingers:
-        for c in range(cpl_dst.shape[0]):
-            goal[cpl_dst[c]] = min(max(cpl_ratio[c] * goal[cpl_src[c]], lo[cpl_dst[c]]), hi[cpl_dst[c]])
-        for i in range(goal.shape[0]):
-            goal[i] = min(max(goal[i], lo[i]), hi[i])
-    return target, goal, 1.0 - clipped_sum / 900.0, True
 
 
 def check_values(values) -> np.ndarray:

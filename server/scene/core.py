@@ -13,7 +13,7 @@ import numpy as np
 
 from prehension import protocol
 from prehension.protocol import commands as cs
-from prehension.server.errors import ServerError
+from prehension.server.errors import REQUEST_ERRORS
 from prehension.server.live.mapping import check_values
 from prehension.server.grasp.decision import HandMeasures, decide
 from prehension.server.grasp.frame import GraspFrame, hand_shape
@@ -479,7 +479,7 @@ class Scene:
         if key not in self._models:
             try:
                 self._models[key] = build_model(c.height, c.hand_length)
-            except ServerError as exc:
+            except REQUEST_ERRORS as exc:
                 raise SceneError("bad_request", f"add_actor: {exc}") from None
         self.actors[c.name] = Actor(c.name, self._models[key], base_pose(c.position, c.yaw_deg))
         self._changed = True
@@ -504,7 +504,7 @@ class Scene:
         self._check_new_name(c.name)
         try:
             obj = make_object(c.shape, _plain(c.params), np.array(c.pose, float))
-        except ServerError as exc:
+        except REQUEST_ERRORS as exc:
             raise SceneError("bad_request", f"add_object: {exc}") from None
         self.objects[c.name] = obj
         self._changed = True
@@ -671,7 +671,7 @@ class Scene:
         part = self._free_part(obj, name, holders, sides)
         try:
             decision = decide(obj, HandMeasures.from_model(a.model), part)
-        except ServerError as exc:
+        except REQUEST_ERRORS as exc:
             raise SceneError("bad_request", f"grasp: {exc}") from None
         if strategy != "auto":
             decision = replace(decision, strategy=strategy, reason=f"{decision.reason}; strategy {strategy} asked for")

@@ -41,17 +41,14 @@ def test_non_loopback_bind_refused_without_keys(run_cli):
 
 
 def test_check_bind_accepts_keys_or_insecure():
-    from prehension.glove_daemon.daemon import check_bind as daemon_check
-    from prehension.glove_daemon.errors import GloveDaemonError
-    from prehension.server.service import ServiceError
-    from prehension.server.service import check_bind as server_check
+    from prehension.transport.errors import BindError
+    from prehension.transport.security import check_bind
 
-    for check, error in ((server_check, ServiceError), (daemon_check, GloveDaemonError)):
-        with pytest.raises(error):
-            check("tcp://10.1.2.3:7302", False)
-        check("tcp://10.1.2.3:7302", False, "keys")
-        check("tcp://10.1.2.3:7302", True)
-        check("tcp://127.0.0.1:7302", False)
+    with pytest.raises(BindError):
+        check_bind("tcp://10.1.2.3:7302", False)
+    check_bind("tcp://10.1.2.3:7302", False, "keys")
+    check_bind("tcp://10.1.2.3:7302", True)
+    check_bind("tcp://127.0.0.1:7302", False)
 
 
 class _Requester:

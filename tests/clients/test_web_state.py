@@ -13,7 +13,8 @@ import pytest
 
 from prehension import protocol
 from prehension.clients.web import state as web_state
-from prehension.clients.web.gateway import is_loopback, parse_http_address
+from prehension.clients.web.gateway import parse_http_address
+from prehension.transport.security import is_loopback
 from prehension.clients.web.state import ClientSlots, LatestState, WebError, browser_json
 from prehension.clients.web.synthetic import SyntheticStream, yaw_pose
 from tests.conftest import ROOT, cli_env
@@ -189,15 +190,6 @@ def test_is_loopback(host, loopback):
 def test_yaw_pose_turns_about_z():
     pose = yaw_pose((1, 2, 0), 90)
     np.testing.assert_allclose(pose @ [1, 0, 0, 1], [1, 3, 0, 1], atol=1e-12)
-
-
-def test_importing_the_entry_module_stays_light():
-    code = ("import sys, argparse, prehension.clients.web as w; w.add_arguments(argparse.ArgumentParser()); "
-            "print(sorted(m for m in ('numpy', 'zmq', 'websockets', 'protocol') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(),
-                         cwd=ROOT, timeout=30)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
 
 
 @pytest.mark.parametrize("params", [

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import time
 
 import numpy as np
@@ -12,7 +11,8 @@ from prehension import protocol
 from prehension.glove_daemon import GloveDaemonError
 from prehension.glove_daemon import profiles
 from prehension.glove_daemon.calibration import PalmSample, default_calibration
-from prehension.glove_daemon.daemon import GloveDaemon, check_bind
+from prehension.glove_daemon.daemon import GloveDaemon
+from prehension.protocol.recording import RecordingWriter, read_recording
 from prehension.glove_daemon.drivers import Reading, open_driver
 from prehension.glove_daemon.spec import parse_spec
 
@@ -54,12 +54,16 @@ def test_tracker_sample_used_while_fresh_then_fixed_pose():
     assert daemon.stats["frames_untracked_stale"] == 1
 
 
-def test_recording_holds_exactly_the_published_payloads():
-    buf = io.BytesIO()
-    daemon, sent = make(record=buf)
+def test_recording_holds_exactly_the_published_frames(tmp_path):
+    """glove --record writes the project's one recording format: topic and payload of
+    every published frame, readable by protocol.recording and by replay:."""
+    writer = RecordingWriter(tmp_path / "glove.rec")
+    daemon, sent = make(record=writer)
     for i in range(5):
         daemon.publish_reading(Reading(i, channels=[float(100 * i)] * 16))
-    assert buf.getvalue() == b"".join(f[1] for f in sent)
+    writer.close()
+    records = list(read_recording(tmp_path / "glove.rec").records())
+    assert [(topic.encode(), payload) for _, topic, payload in records] == [(f[0], f[1]) for f in sent]
 
 
 def test_summary_counts():
@@ -67,25 +71,6 @@ def test_summary_counts():
     daemon.publish_reading(Reading(1, channels=[0.0] * 16))
     summary = daemon.summary()
     assert summary["frames"] == 1 and summary["glove_rejects"] == {}
-
-
-@pytest.mark.parametrize("endpoint", ["tcp://127.0.0.1:7301", "tcp://localhost:7301", "tcp://[::1]:7301",
-                                      "tcp://127.0.0.2:7301", "ipc:///tmp/glove", "inproc://glove"])
-def test_loopback_binds_allowed(endpoint):
-    check_bind(endpoint, insecure=False)
-
-
-@pytest.mark.parametrize("endpoint", ["tcp://0.0.0.0:7301", "tcp://*:7301", "tcp://192.168.1.5:7301",
-                                      "tcp://eth0:7301"])
-def test_other_binds_need_insecure(endpoint):
-    with pytest.raises(GloveDaemonError, match="--insecure"):
-        check_bind(endpoint, insecure=False)
-    check_bind(endpoint, insecure=True)
-
-
-def test_malformed_bind():
-    with pytest.raises(GloveDaemonError, match="must look like"):
-        check_bind("127.0.0.1:7301", insecure=False)
 
 
 def test_bad_glove_name_refused():

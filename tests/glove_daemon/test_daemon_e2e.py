@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from prehension.glove_daemon import device_bytes
-from prehension.glove_daemon.drivers import read_recording
+from prehension.glove_daemon.drivers import hand_frames
 from prehension.glove_daemon.emulators import make_emulator
 from prehension.glove_daemon.scripted import reach_grasp_release
 from tests.conftest import ROOT, cli_env
@@ -137,7 +137,7 @@ def test_bad_calibration_file_is_one_line_error(tmp_path, run_cli):
 
 def test_replay_of_a_missing_file_is_one_line_error(tmp_path, run_cli):
     result = run_cli("glove", "--device", f"replay:{tmp_path / 'none.hand'}", timeout=30)
-    assert result.returncode == 2 and "cannot read recording" in result.stderr
+    assert result.returncode == 2 and "cannot read" in result.stderr and "none.hand" in result.stderr
     assert "Traceback" not in result.stderr
 
 
@@ -208,7 +208,7 @@ def test_record_then_replay_frame_for_frame(tmp_path, free_tcp_port):
     with Daemon("--device", "sim:?rate=100", "--record", rec, "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d:
         time.sleep(1.5)
         assert d.terminate() == 0, d.log()
-    recorded = read_recording(rec)
+    recorded = hand_frames(rec)
     assert len(recorded) >= 20
     assert [h.seq for h in recorded] == list(range(len(recorded)))
     with Daemon("--device", f"replay:{rec}?speed=4&delay=1.0", "--record", rec2,
@@ -216,7 +216,7 @@ def test_record_then_replay_frame_for_frame(tmp_path, free_tcp_port):
         got = [h for h, _ in sub.collect(len(recorded), timeout=15)]
         rc = d.proc.wait(10)  # a replay ends by itself
     assert rc == 0, d.log()
-    replayed = read_recording(rec2)
+    replayed = hand_frames(rec2)
     for frames in (got, replayed):
         assert len(frames) == len(recorded)
         assert [h.seq for h in frames] == list(range(len(recorded)))

@@ -7,8 +7,9 @@ import time
 import numpy as np
 import pytest
 
-from prehension.glove_daemon import DeviceUnavailable, RecordingError
-from prehension.glove_daemon.drivers import open_driver, read_recording
+from prehension.glove_daemon import DeviceUnavailable
+from prehension.glove_daemon.drivers import hand_frames, open_driver
+from prehension.protocol.recording import RecordingError, RecordingWriter
 from prehension.glove_daemon.emulators import make_emulator
 from prehension.glove_daemon.spec import parse_spec
 from tests.support.devices import align
@@ -135,15 +136,15 @@ def test_sim_plays_the_script_at_its_rate():
 
 
 def test_bad_recordings(tmp_path):
-    empty = tmp_path / "empty.hand"
-    empty.write_bytes(b"")
-    with pytest.raises(RecordingError, match="no frames"):
-        read_recording(empty)
+    empty = tmp_path / "empty.rec"
+    RecordingWriter(empty).close()
+    with pytest.raises(RecordingError, match="no hand frames"):
+        hand_frames(empty)
     junk = tmp_path / "junk.hand"
-    junk.write_bytes(b"\x93\x01\x02\x03")
+    junk.write_bytes(b"\x93\x01\x02\x03")  # the old bare-msgpack format is not a recording
     with pytest.raises(RecordingError):
-        read_recording(junk)
+        hand_frames(junk)
     with pytest.raises(RecordingError, match="cannot read"):
-        read_recording(tmp_path / "missing.hand")
+        hand_frames(tmp_path / "missing.hand")
     with pytest.raises(DeviceUnavailable):
         open_driver(parse_spec(f"replay:{junk}")).open()

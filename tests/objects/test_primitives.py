@@ -15,7 +15,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from prehension.server.errors import ServerError
 from prehension.objects import (
     Box,
     Composite,
@@ -386,7 +385,7 @@ BAD = [
 def test_bad_params_raise_object_error(shape, params, message):
     with pytest.raises(ObjectError, match=message) as info:
         make_object(shape, params)
-    assert isinstance(info.value, ServerError)
+    assert type(info.value) is ObjectError  # the objects package's one root
 
 
 @pytest.mark.parametrize("bad_pose,message", [

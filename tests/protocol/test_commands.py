@@ -19,7 +19,7 @@ from prehension.protocol.commands import (
     parse_request,
     pose_from_position_rpy,
 )
-from prehension.server.errors import ServerError
+from prehension.protocol.errors import ProtocolError
 
 ROT_Z90 = [[0.0, -1.0, 0.0, 0.5], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0]]
 SCENARIO = """
@@ -160,7 +160,6 @@ INVALID: list[tuple[str, dict, str]] = [
     ("detach_glove", {"actor": "a", "side": "up"}, "side"),
     ("run_scenario", {}, "scenario"),
     ("run_scenario", {"scenario": 7}, "scenario"),
-    ("run_scenario", {"scenario": "[[timeline]]\nat = 1\ncmd = 'frobnicate'\n"}, "scenario"),
 ]
 
 
@@ -187,7 +186,7 @@ def test_invalid_fields_are_bad_requests_naming_the_field(cmd, args, field):
     with pytest.raises(CommandError) as info:
         parse_command(cmd, args)
     err = info.value
-    assert isinstance(err, ServerError)
+    assert isinstance(err, ProtocolError)  # the protocol package's one root
     assert err.code == "bad_request"
     assert err.message.startswith(f"{cmd}: field '{field}' "), err.message
     assert err.to_error() == {"code": "bad_request", "message": err.message}
@@ -322,16 +321,12 @@ def test_composite_depth_is_limited():
         object_params(params["shape"], params["params"])
 
 
-def test_run_scenario_is_validated_with_file_and_line():
+def test_run_scenario_carries_the_text():
+    """The wire contract checks the text's type and size; the server parses the scenario
+    (tests/server/test_service.py: a bad file is a bad_request naming FILE:LINE)."""
     command = parse_command("run_scenario", {"scenario": SCENARIO, "filename": "demo.toml"})
-    assert isinstance(command, RunScenario)
-    assert command.parsed.timeline[0][1].cmd == "grasp"
+    assert isinstance(command, RunScenario) and command.scenario == SCENARIO
     assert command.to_args() == {"scenario": SCENARIO, "filename": "demo.toml"}
-    bad = SCENARIO.replace('object = "ball"', 'object = "bat"')
-    with pytest.raises(CommandError) as info:
-        parse_command("run_scenario", {"scenario": bad, "filename": "demo.toml"})
-    assert info.value.code == "bad_request"
-    assert "demo.toml:14: " in info.value.message and "unknown object 'bat'" in info.value.message
 
 
 def test_catalog_lists_every_field_and_docs_mention_them():

@@ -8,7 +8,8 @@ import time
 import pytest
 import zmq
 
-from prehension.transport.client_keys import add_arguments, load_client_keys, silence_hint
+from prehension.options import add_key_arguments as add_arguments
+from prehension.transport.client_keys import load_client_keys, silence_hint
 from prehension.transport.security import KeysError, generate_keys, load_keys
 
 

@@ -9,8 +9,9 @@ import msgpack
 import pytest
 import zmq
 
-from prehension.transport.security import (KeysError, curve_client, curve_server, generate_keys, load_keys,
-                                  stop_authenticator)
+from prehension.transport.errors import BindError
+from prehension.transport.security import (KeysError, check_bind, curve_client, curve_server, generate_keys,
+                                           load_keys, stop_authenticator)
 
 
 @pytest.fixture
@@ -174,3 +175,25 @@ def test_one_allow_list_per_context(keys, contexts):
         curve_server(c, keys, identity="viewer", also_allow=("server",))
     for s in (a, b, c):
         s.close(0)
+
+
+# -- the one bind rule of every role ---------------------------------------------------
+
+
+@pytest.mark.parametrize("endpoint", ["tcp://127.0.0.1:7301", "tcp://localhost:7301", "tcp://[::1]:7301",
+                                      "tcp://127.0.0.2:7301", "ipc:///tmp/glove", "inproc://glove"])
+def test_loopback_binds_allowed(endpoint):
+    check_bind(endpoint, insecure=False)
+
+
+@pytest.mark.parametrize("endpoint", ["tcp://0.0.0.0:7301", "tcp://*:7301", "tcp://192.168.1.5:7301",
+                                      "tcp://eth0:7301"])
+def test_other_binds_need_insecure(endpoint):
+    with pytest.raises(BindError, match="--insecure"):
+        check_bind(endpoint, insecure=False)
+    check_bind(endpoint, insecure=True)
+
+
+def test_malformed_bind():
+    with pytest.raises(BindError, match="must look like"):
+        check_bind("127.0.0.1:7301", insecure=False)

@@ -27,14 +27,13 @@ def _posture_and_base(m, seed):
 def test_equals_numpy_fk(seed):
     m = build_model()
     q, base = _posture_and_base(m, seed)
-    # the batched numpy walk (a batch of one) is the reference; a single posture goes
-    # through the compiled kernel
+    # the numpy walk is the reference (a batch of one and a single posture alike)
     batch = forward_kinematics(m, q[None], base[None])
     got = forward_kinematics_one(m, q, base)
     np.testing.assert_allclose(got.rotations, batch.rotations[0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(got.positions, batch.positions[0], rtol=0, atol=1e-12)
-    single = forward_kinematics(m, q, base)  # dispatches to the kernel
-    np.testing.assert_array_equal(single.positions, got.positions)
+    single = forward_kinematics(m, q, base)  # numpy too: kinematics never loads a kernel
+    np.testing.assert_allclose(single.positions, got.positions, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(3))

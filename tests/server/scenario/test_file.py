@@ -323,7 +323,7 @@ def test_comments_and_spacing_do_not_confuse_line_finding():
 def test_example_in_docs_parses():
     from pathlib import Path
 
-    doc = (Path(__file__).resolve().parents[2] / "docs" / "scenarios.md").read_text()
+    doc = (Path(__file__).resolve().parents[3] / "docs" / "scenarios.md").read_text()
     block = doc.split("```toml\n", 1)[1].split("```", 1)[0]
     sc = parse_scenario(block, "docs/scenarios.md")
     assert sc.duration == 16.0 and sc.rate == 60.0

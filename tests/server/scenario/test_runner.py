@@ -17,7 +17,7 @@ from prehension.protocol.recording import RecordingError, read_recording as open
 from prehension.server.scenario.runner import run_scenario
 from prehension.server.scene import base_pose
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 RATE = 30.0
 
 #: example -> the (kind, actor or None) sequence of events it must produce

@@ -1,0 +1,53 @@
+"""Compiled glove mapping: one glove frame's 16 values to a body-frame hand-center
+target and a posture goal (the arithmetic of
+:class:`prehension.server.live.mapping.GloveMapping`, its reference; equal within 1e-12,
+tests/server/live/test_mapping.py).
+
+Z-Y-X palm rotation as :func:`prehension.kinematics.spatial.rpy_to_matrix`; glove value
+0–90° maps linearly onto each flexion DOF's range; fl3 follows fl2 by ``ratio``; then
+the model's couplings and DOF limits (``ActorModel.apply_couplings`` and ``clamp``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def glove_goal(values, q, dofs, ends, ratio, cpl_dst, cpl_src, cpl_ratio, lo, hi, offset, identity, fingers):
+    """The body-frame hand-center target, posture goal, openness and "all finite" of
+    one glove frame (GloveMapping.body_goal): the arithmetic of _target and _flexion,
+    ActorModel.apply_couplings and clamp, compiled."""
+    total = 0.0
+    for i in range(16):
+        total += values[i]
+    target = np.eye(4)
+    goal = q.copy()
+    if not np.isfinite(total):
+        return target, goal, 0.0, False
+    d2r = np.pi / 180.0
+    r, p, y = values[15] * d2r, values[14] * d2r, values[13] * d2r  # roll, elevation, azimuth (Z-Y-X)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    palm = np.eye(4)
+    palm[0, 0], palm[0, 1], palm[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    palm[1, 0], palm[1, 1], palm[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    palm[2, 0], palm[2, 1], palm[2, 2] = -sp, cp * sr, cp * cr
+    palm[0, 3], palm[1, 3], palm[2, 3] = values[10], values[11], values[12]
+    target = palm if identity else palm @ offset
+    clipped_sum = 0.0
+    for k in range(5):
+        c1 = min(90.0, max(0.0, float(values[2 * k])))
+        c2 = min(90.0, max(0.0, float(values[2 * k + 1])))
+        clipped_sum += c1 + c2
+        if fingers:
+            fl2 = c2 / 90.0 * ends[k, 1]
+            goal[dofs[k, 0]] = c1 / 90.0 * ends[k, 0]
+            goal[dofs[k, 1]] = fl2
+            goal[dofs[k, 2]] = max(ends[k, 2], min(0.0, ratio * fl2))
+    if fingers:
+        for c in range(cpl_dst.shape[0]):
+            goal[cpl_dst[c]] = min(max(cpl_ratio[c] * goal[cpl_src[c]], lo[cpl_dst[c]]), hi[cpl_dst[c]])
+        for i in range(goal.shape[0]):
+            goal[i] = min(max(goal[i], lo[i]), hi[i])
+    return target, goal, 1.0 - clipped_sum / 900.0, True
