@@ -19,6 +19,8 @@ import numpy as np
 from prehension.protocol.errors import ValidationError
 
 __all__ = [
+    "thaw",
+    "to_plain",
     "MAX_NAME_LEN",
     "MAX_DEPTH",
     "FrozenMap",
@@ -396,3 +398,30 @@ def freeze(value: Any, field: str, *, depth_limit: int = MAX_DEPTH) -> Any:
     for container, parent, slot in reversed(pending):
         parent[slot] = FrozenMap(container) if isinstance(container, dict) else tuple(container)
     return root[0]
+
+
+def thaw(value: Any) -> Any:
+    """The inverse of :func:`freeze`: read-only maps back to dicts, tuples and lists to
+    lists, scalars as they are (what a command parser or a TOML writer takes)."""
+    if isinstance(value, Mapping):
+        return {k: thaw(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [thaw(v) for v in value]
+    return value
+
+
+def to_plain(value: Any) -> Any:
+    """Any result to plain msgpack- and JSON-friendly values: maps with ``str`` keys,
+    lists, numpy arrays and scalars as Python lists and numbers, a non-finite float as
+    None. The one converter of replies, events and summaries."""
+    if isinstance(value, Mapping):
+        return {str(k): to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_plain(value.tolist()) if value.dtype.kind == "f" else value.tolist()
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

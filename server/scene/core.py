@@ -18,6 +18,7 @@ from prehension.server.live.mapping import check_values
 from prehension.server.grasp.decision import HandMeasures, decide
 from prehension.server.grasp.frame import GraspFrame, hand_shape
 from prehension.server.grasp.quality import grasp_quality
+from prehension.kinematics.wire import model_message
 from prehension.kinematics.model import HAND_DOFS, PREFIX, SIDES, ActorModel, build_model
 from prehension.server.motion import JointTrajectory
 from prehension.objects import MeshObject, SolidObject, make_object
@@ -379,9 +380,7 @@ class Scene:
 
     def model_message(self, actor: str) -> protocol.Model:
         a = self._actor(actor)
-        m = a.model
-        return protocol.Model(actor, m.dof_names, m.dof_limits, m.joint_names, tuple(int(p) for p in m.joint_parent),
-                              m.sensor_names, tuple(int(j) for j in m.sensor_joint), m.height, a.base)
+        return model_message(actor, a.model, a.base)
 
     def posture_message(self, actor: str, t_ns: int | None = None,
                         source: protocol.SourceFrame | None = None) -> protocol.Posture:
