@@ -15,8 +15,14 @@ WORKDIR /app
 # Install the project (and its pinned-by-range dependencies, all with manylinux wheels:
 # numpy, scipy, numba, trimesh, pyzmq, matplotlib ...) from the checkout, not from PyPI.
 COPY pyproject.toml README.md ./
-COPY prehension ./prehension
+# One import package, prehension, whose parts keep their folders (pyproject.toml's
+# package-dir): the command (cli/), the wire contract, kinematics, objects, transport,
+# and the three roles.
+COPY cli ./cli
 COPY protocol ./protocol
+COPY kinematics ./kinematics
+COPY objects ./objects
+COPY transport ./transport
 COPY server ./server
 COPY glove_daemon ./glove_daemon
 COPY clients ./clients
@@ -32,7 +38,7 @@ RUN useradd --create-home --uid 10001 --gid users --groups dialout prehension
 USER prehension
 
 # The IK, hand and live-glove kernels are numba functions cached on disk
-# (server/kernels/ik.py, live_kernel.py); site-packages is not writable by this user, so
+# (server/kernels/); site-packages is not writable by this user, so
 # the cache lives in its home. Compiling them takes ~30 s on a 2-core machine: do it
 # once here, not at every container start (numba recompiles by itself if the image runs
 # on a CPU of another kind). The scenario run adds the kernels scenarios use.

@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet --upgrade pip 'setuptools>=77'   # tests/test_packaging.py builds the wheel offline
 	$(BIN)/pip install --quiet -e '.[test]'
 	$(BIN)/prehension server --compile-only   # numba's cache, once: no ~30 s compile at the first start
 	touch $(STAMP)

@@ -85,7 +85,7 @@ from prehension import protocol  # noqa: E402
 from prehension.glove_daemon.scripted import OBJECT_POSITION  # noqa: E402
 from prehension.server.scene.actors import base_pose  # noqa: E402
 
-ENV = dict(os.environ, PYTHONPATH=str(ROOT))
+ENV = dict(os.environ)  # the package comes from the install (make bench)
 HERE = ROOT / "benchmarks"
 GLOVE_RATE = 120.0
 TICK_RATE = 60.0

@@ -84,10 +84,11 @@ def drive_hand_figures(frames: int, period: float, radius: float) -> dict:
 def service_ceiling(n_actors: int, seconds_of_gloves: float, period: float) -> dict:
     """Glove frames per second through MotionServer._glove_frame for n_actors."""
     from prehension.server.service import MotionServer
+    from prehension.server.warm_up import warm_up
 
     srv = MotionServer(bind_pub="tcp://127.0.0.1:0", bind_cmd="tcp://127.0.0.1:0")
     try:
-        MotionServer.warm_up()
+        warm_up()
         for i in range(n_actors):
             srv.handle(protocol.Request(1, "add_actor", {"name": f"a{i}", "position": [0.0, 1.5 * i, 0.0]}))
             srv.handle(protocol.Request(2, "add_object", {

@@ -46,8 +46,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 from _common import stop_processes  # noqa: E402
 import msgpack  # noqa: E402
@@ -233,7 +231,6 @@ def free_ports(n: int) -> list[int]:
 
 def start(name: str, *args: str) -> subprocess.Popen:
     env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + ":" + env.get("PYTHONPATH", "")
     proc = subprocess.Popen([sys.executable, "-m", "prehension", *args], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     proc.role = name  # type: ignore[attr-defined]

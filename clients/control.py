@@ -16,8 +16,8 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from prehension.transport.client_keys import ClientKeys, silence_hint
 from prehension.clients.errors import ClientError
+from prehension.transport.client_keys import ClientKeys, silence_hint
 
 log = logging.getLogger(__name__)
 

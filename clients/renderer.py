@@ -1,6 +1,7 @@
 """Offscreen rendering (matplotlib Agg) of timeline frames to PNG or GIF.
 
-A frame shows every chosen actor's bones (one colour per actor), its sensor spheres
+A frame shows every chosen actor's bones (one colour per actor), its body volumes
+(grey, translucent, from the kinematic tree of its model message), its sensor spheres
 (grey, red while touching), the scene's objects as meshes (blue, orange while held),
 and a title with the time and each hand's phase. The camera and the axis limits are
 the same for every frame of a file (fitted to everything drawn in all frames), so a
@@ -14,8 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from prehension.clients.errors import ClientError
-from prehension.clients.timeline import Snapshot, object_mesh
+from prehension import protocol
+from prehension.clients.errors import ClientError, ExportError
+from prehension.clients.timeline import Snapshot, actor_model, object_mesh
+from prehension.kinematics.fk import forward_kinematics, volume_poses
+from prehension.objects import make_object
 
 log = logging.getLogger(__name__)
 
@@ -88,28 +92,22 @@ def _draw(ax, snap: Snapshot, meshes: dict, colors: dict[str, str], t0_ns: int, 
     ax.set_title(title, fontsize=9)
 
 
-def _body_meshes(model, posture, cache: dict) -> list[tuple[np.ndarray, np.ndarray]]:
+def _body_meshes(model: protocol.Model, posture: protocol.Posture, cache: dict) -> list[tuple[np.ndarray, np.ndarray]]:
     """World meshes of the actor's body volumes (torso, neck, head, upper arms,
-    forearms, palms) from this version's model at the recorded height and the posture's
-    DOFs; none when the recorded layout is not this model's (then only bones are drawn).
-    The hand length is not on the wire, so palms use the default proportion."""
-    from prehension.kinematics.fk import forward_kinematics, volume_poses
-    from prehension.kinematics.model import ModelError, build_model
-    from prehension.objects import make_object
-
-    key = ("model", model.height, model.joint_names)
-    if key not in cache:
-        try:
-            ref = build_model(model.height)
-        except ModelError:
-            ref = None
-        if ref is not None and (ref.joint_names != tuple(model.joint_names) or ref.dof_names != tuple(model.dof_names)):
-            ref = None
-        local = [] if ref is None else [make_object(v.shape, v.params).mesh() for v in ref.volumes]
-        cache[key] = (ref, local)
-    ref, local = cache[key]
-    if ref is None:
+    forearms, palms) at the posture's DOFs, from the kinematic tree of its model message
+    (:func:`prehension.clients.timeline.actor_model`); none when there is no usable tree
+    (an old recording whose layout is not this version's model: only bones are drawn)."""
+    try:
+        ref = actor_model(model)
+    except ExportError as exc:
+        if ("no tree", id(model)) not in cache:
+            cache[("no tree", id(model))] = model
+            log.warning("%s: body volumes not drawn", exc)
         return []
+    key = ("volumes", id(ref))
+    if key not in cache:
+        cache[key] = (ref, [make_object(v.shape, v.params).mesh() for v in ref.volumes])
+    local = cache[key][1]
     base = np.asarray(model.base, float)
     poses = volume_poses(ref, forward_kinematics(ref, np.asarray(posture.dofs, float), base), base)
     out = []

@@ -8,6 +8,10 @@ posture at or before t (sample and hold: no interpolation of what the server sen
 
 Frames: renderers and exporters number frames ``0, 1, ...`` at a fixed rate from the
 first posture to the last; :func:`frame_times` gives their times.
+
+Kinematics: :func:`actor_model` gives the :class:`~prehension.kinematics.model.ActorModel`
+of a model message, from the kinematic tree the message carries; only a recording older
+than the tree keys falls back to this version's model rebuilt from the height.
 """
 
 from __future__ import annotations
@@ -21,11 +25,15 @@ import numpy as np
 
 from prehension import protocol
 from prehension.clients.errors import ExportError
+from prehension.kinematics.errors import ModelError
+from prehension.kinematics.model import ActorModel, build_model
+from prehension.kinematics.wire import actor_model as tree_model
+from prehension.protocol.fields import thaw
 from prehension.protocol.recording import read_recording
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Timeline", "Snapshot", "ActorState", "load_timeline", "frame_times", "parse_frames"]
+__all__ = ["Timeline", "Snapshot", "ActorState", "load_timeline", "actor_model", "frame_times", "parse_frames"]
 
 
 @dataclass
@@ -114,7 +122,10 @@ class Timeline:
     def feed(self, t_recv_ns: int, msg: protocol.Message) -> None:
         """Add one message received at ``t_recv_ns``; call :meth:`finish` after the last."""
         if isinstance(msg, protocol.Model):
-            self.models.setdefault(msg.actor, []).append((t_recv_ns, msg))
+            entries = self.models.setdefault(msg.actor, [])
+            if entries and entries[-1][1] == msg:
+                msg = entries[-1][1]  # the once-a-second repeat: one object, one cached ActorModel
+            entries.append((t_recv_ns, msg))
             for posture in self._waiting.pop(msg.actor, ()):
                 self._add_posture(msg, posture)
         elif isinstance(msg, protocol.Posture):
@@ -178,6 +189,47 @@ def _fits(model: protocol.Model, posture: protocol.Posture) -> bool:
             and len(posture.sensors) == len(model.sensor_names))
 
 
+#: id(model message) -> (message, ActorModel or the ExportError it gave): models repeat
+#: once a second, and Timeline.feed keeps one object per run of equal ones.
+_ACTOR_MODELS: dict[int, tuple[protocol.Model, ActorModel | ExportError]] = {}
+
+
+def actor_model(msg: protocol.Model) -> ActorModel:
+    """The kinematic model of a model message, for forward kinematics
+    (:mod:`prehension.kinematics.fk`): the tree the message carries
+    (:func:`prehension.kinematics.wire.actor_model`), or, for a message without one (a
+    recording made before the tree keys), this version's model rebuilt at the message's
+    height with the default hand proportion (logged once). Raises ExportError when that
+    fallback's joint/DOF layout is not the recorded one. Cached per message object."""
+    hit = _ACTOR_MODELS.get(id(msg))
+    if hit is None or hit[0] is not msg:
+        try:
+            result: ActorModel | ExportError = tree_model(msg) if msg.has_tree else _rebuilt(msg)
+        except ExportError as exc:
+            result = exc
+        if len(_ACTOR_MODELS) >= 256:
+            _ACTOR_MODELS.clear()
+        hit = _ACTOR_MODELS[id(msg)] = (msg, result)
+    if isinstance(hit[1], ExportError):
+        raise hit[1]
+    return hit[1]
+
+
+def _rebuilt(msg: protocol.Model) -> ActorModel:
+    log.warning("actor %s: the model message carries no kinematic tree (an older recording); "
+                "rebuilding this version's model for its height, %.3f m", msg.actor, msg.height)
+    try:
+        ref = build_model(msg.height)
+    except ModelError as exc:
+        raise ExportError(f"actor {msg.actor!r}: {exc}") from None
+    if (ref.joint_names != msg.joint_names or ref.dof_names != msg.dof_names
+            or tuple(int(p) for p in ref.joint_parent) != msg.joint_parents):
+        raise ExportError(f"actor {msg.actor!r}: the recording carries no kinematic tree and its "
+                          "joint/DOF layout differs from this version's model (recorded by an older "
+                          "server version)")
+    return ref
+
+
 def frame_times(timeline: Timeline, fps: float, actor: str | None = None) -> np.ndarray:
     """(F,) int64 times of frames at ``fps`` from the first posture to the last (of
     ``actor``, default of any actor); at least one frame."""
@@ -220,15 +272,8 @@ def object_mesh(obj: protocol.SceneObject):
     from prehension.objects import ObjectError, make_object
 
     try:
-        return make_object(obj.shape, _thaw(obj.params), np.asarray(obj.pose, float)).mesh()
+        return make_object(obj.shape, thaw(obj.params), np.asarray(obj.pose, float)).mesh()
     except (ObjectError, OSError, ValueError) as exc:
         log.warning("object %s (%s) not drawn: %s", obj.name, obj.shape, exc)
         return None
 
-
-def _thaw(value):
-    if isinstance(value, dict):
-        return {k: _thaw(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_thaw(v) for v in value]
-    return value

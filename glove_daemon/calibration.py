@@ -29,7 +29,6 @@ File format (TOML; every section and key optional, docs/glove_daemon.md)::
 
 from __future__ import annotations
 
-import math
 import struct
 import tomllib
 from collections.abc import Sequence
@@ -41,6 +40,8 @@ import numpy as np
 
 from prehension.glove_daemon.errors import CalibrationError
 from prehension.glove_daemon.profiles import LENGTH_UNITS, DeviceProfile
+from prehension.kinematics.spatial import quat_to_matrix
+from prehension.protocol.rotations import rows_to_rpy, rpy_to_rows
 
 __all__ = ["Calibration", "PalmSample", "default_calibration", "load_calibration", "format_calibration",
            "calibration_from_captures", "rotation_from_angles", "angles_from_rotation",
@@ -60,34 +61,28 @@ class PalmSample:
 
 
 def rotation_from_angles(azimuth: float, elevation: float, roll: float) -> np.ndarray:
-    """R = Rz(azimuth) Ry(elevation) Rx(roll), angles in degrees, (3, 3)."""
-    a, e, r = np.radians([azimuth, elevation, roll])
-    ca, sa, ce, se, cr, sr = np.cos(a), np.sin(a), np.cos(e), np.sin(e), np.cos(r), np.sin(r)
-    return np.array([
-        [ca * ce, ca * se * sr - sa * cr, ca * se * cr + sa * sr],
-        [sa * ce, sa * se * sr + ca * cr, sa * se * cr - ca * sr],
-        [-se, ce * sr, ce * cr],
-    ])
+    """(3, 3) rotation of the glove's angles in their channel order (degrees):
+    R = Rz(azimuth) Ry(elevation) Rx(roll), the system's Z-Y-X convention
+    (:mod:`prehension.protocol.rotations`) with yaw = azimuth and pitch = elevation."""
+    return np.array(rpy_to_rows(roll, elevation, azimuth))
 
 
 def angles_from_rotation(rot: np.ndarray) -> np.ndarray:
     """(azimuth, elevation, roll) in degrees of a (3, 3) rotation (Z-Y-X); elevation in
-    [-90, 90], the others in (-180, 180]."""
-    elevation = math.asin(max(-1.0, min(1.0, -float(rot[2, 0]))))
-    azimuth = math.atan2(float(rot[1, 0]), float(rot[0, 0]))
-    roll = math.atan2(float(rot[2, 1]), float(rot[2, 2]))
-    return np.degrees([azimuth, elevation, roll])
+    [-90, 90], the others in (-180, 180]; at gimbal lock roll is 0."""
+    roll, elevation, azimuth = rows_to_rpy(rot.tolist())
+    return np.array((azimuth, elevation, roll))
 
 
 def rotation_from_quaternion(w: float, x: float, y: float, z: float) -> np.ndarray:
-    """(3, 3) rotation of a quaternion (normalised first)."""
-    n = math.sqrt(w * w + x * x + y * y + z * z) or 1.0
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    """(3, 3) rotation of a tracker's quaternion (w, x, y, z), normalised first.
+
+    A zero quaternion, which no working tracker sends (the Fastrak packetizer drops
+    records whose quaternion is not unit to ±5 %), gives the identity, as it always has:
+    a reading is never refused here."""
+    if w == 0.0 and x == 0.0 and y == 0.0 and z == 0.0:
+        return np.eye(3)
+    return quat_to_matrix(w, x, y, z)
 
 
 def _frozen(a: Any, shape: tuple[int, ...]) -> np.ndarray:

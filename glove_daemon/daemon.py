@@ -37,8 +37,9 @@ from prehension.glove_daemon.calibration import Calibration, PalmSample
 from prehension.glove_daemon.drivers import Driver, Reading
 from prehension.glove_daemon.errors import DeviceUnavailable, GloveDaemonError
 from prehension.protocol.recording import RecordingError, RecordingWriter
+from prehension.transport.logs import RateLimitedLog
 
-__all__ = ["GloveDaemon", "DeviceSupervisor", "RateLimitedWarning", "make_publisher",
+__all__ = ["GloveDaemon", "DeviceSupervisor", "make_publisher",
            "DEFAULT_BIND", "DEFAULT_SNDHWM"]
 
 log = logging.getLogger(__name__)
@@ -46,22 +47,6 @@ log = logging.getLogger(__name__)
 DEFAULT_BIND = "tcp://127.0.0.1:7301"
 #: Frames queued per subscriber before ZeroMQ drops new ones (about 0.1 s at 60 Hz).
 DEFAULT_SNDHWM = 8
-
-
-class RateLimitedWarning:
-    """Log a warning at most once per ``interval_s`` per key; counts what it held back."""
-
-    def __init__(self, logger: logging.Logger, interval_s: float = 5.0) -> None:
-        self.logger = logger
-        self.interval_s = interval_s
-        self._last: dict[str, float] = {}
-
-    def ready(self, key: str) -> bool:
-        now = time.monotonic()
-        if now - self._last.get(key, -1e9) >= self.interval_s:
-            self._last[key] = now
-            return True
-        return False
 
 
 class DeviceSupervisor:
@@ -82,7 +67,7 @@ class DeviceSupervisor:
         self.connected = False
         self.connections = 0
         self.disconnections = 0
-        self._warn = RateLimitedWarning(log, warn_interval_s)
+        self._warn = RateLimitedLog(log, warn_interval_s)
         self._backoff = backoff
         self._reported: Counter[str] = Counter()
 

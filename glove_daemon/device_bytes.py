@@ -6,13 +6,13 @@ it with a simple sum; parsers never check it.
 
 from __future__ import annotations
 
-import math
 import struct
 from collections.abc import Sequence
 
 import numpy as np
 
 from prehension.glove_daemon.scripted import HandPose
+from prehension.kinematics.spatial import matrix_to_quat, rpy_to_matrix
 
 __all__ = [
     "fivedt16_data", "fivedt16_info", "fivedt5_report", "fivedt5_info", "cyberglove_record",
@@ -63,13 +63,8 @@ def text_line(values: Sequence[float], sep: str = ", ") -> bytes:
 
 
 def angles_to_quaternion(azimuth: float, elevation: float, roll: float) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) of R = Rz(azimuth) Ry(elevation) Rx(roll), angles in degrees."""
-    a, e, r = (math.radians(v) / 2 for v in (azimuth, elevation, roll))
-    ca, sa, ce, se, cr, sr = math.cos(a), math.sin(a), math.cos(e), math.sin(e), math.cos(r), math.sin(r)
-    return (ca * ce * cr + sa * se * sr,
-            ca * ce * sr - sa * se * cr,
-            ca * se * cr + sa * ce * sr,
-            sa * ce * cr - ca * se * sr)
+    """Unit quaternion (w, x, y, z), w >= 0, of R = Rz(azimuth) Ry(elevation) Rx(roll), degrees."""
+    return matrix_to_quat(rpy_to_matrix(roll, elevation, azimuth))
 
 
 def pose_channels(device: str, pose: HandPose, sensors: int = 18) -> np.ndarray:

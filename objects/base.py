@@ -17,14 +17,13 @@ from typing import Any, Mapping
 import numpy as np
 import trimesh
 
+from prehension.kinematics.spatial import rigid_matrix
 from prehension.objects.errors import ObjectError
 
 # Tolerances, gathered in one place (metres unless said otherwise).
 # Below this length a difference vector has no usable direction, so normals fall back to
 # the face/feature normal of the closest point instead of (p - c) / |p - c|.
 ZERO_LENGTH = 1e-12
-# A pose's rotation block must satisfy |RᵀR − I| and |det R − 1| below this.
-POSE_ORTHONORMAL_TOL = 1e-6
 # Back-face test margin: a face whose plane passes within this distance of the viewpoint
 # is seen edge-on and counts as not visible.
 VISIBILITY_EPS = 1e-9
@@ -55,35 +54,20 @@ class SurfaceQuery:
 
 
 def check_pose(pose: Any, what: str = "pose") -> np.ndarray:
-    """Validate a 4×4 rigid transform (nested lists or array) and return a float64 copy.
+    """A 4×4 rigid transform (nested lists or array, metres) as a float64 copy; None is
+    the identity.
 
     Raises ObjectError unless it is 4×4, finite, last row [0, 0, 0, 1] and its rotation
-    block orthonormal with det +1 (no scale, no shear, no mirror).
+    block orthonormal with det +1 (no scale, no shear, no mirror), within the system's
+    one pose tolerance; the result is re-orthonormalised
+    (:func:`prehension.kinematics.spatial.rigid_matrix`).
     """
     if pose is None:
         return _IDENTITY.copy()
     try:
-        m = np.array(pose, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ObjectError(f"{what} must be a 4x4 array of numbers ({exc})") from None
-    if m.shape != (4, 4):
-        raise ObjectError(f"{what} must be 4x4, got shape {m.shape}")
-    # plain float arithmetic on 16 numbers: a held object's pose is set every glove
-    # frame, and the numpy version of these checks cost ~20 µs
-    (a, b, c, _), (d, e, f, _), (g, h, i, _), last = m.tolist()
-    if not math.isfinite(sum(last) + a + b + c + d + e + f + g + h + i + m[0, 3] + m[1, 3] + m[2, 3]):
-        raise ObjectError(f"{what} has non-finite entries")
-    tol = POSE_ORTHONORMAL_TOL
-    if not (abs(last[0]) <= tol and abs(last[1]) <= tol and abs(last[2]) <= tol
-            and abs(last[3] - 1.0) <= tol + 1e-5):  # np.allclose(last, (0, 0, 0, 1), atol=tol)
-        raise ObjectError(f"{what} last row must be [0, 0, 0, 1], got {last}")
-    gram = (a * a + d * d + g * g - 1.0, b * b + e * e + h * h - 1.0, c * c + f * f + i * i - 1.0,
-            a * b + d * e + g * h, a * c + d * f + g * i, b * c + e * f + h * i)  # R^T R - I
-    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    if max(abs(x) for x in gram) > tol or abs(det - 1.0) > tol:
-        raise ObjectError(f"{what} rotation block is not a proper rotation (orthonormal, det +1)")
-    m[3] = (0.0, 0.0, 0.0, 1.0)
-    return m
+        return rigid_matrix(pose)
+    except ValueError as exc:
+        raise ObjectError(f"{what} {exc}") from None
 
 
 def check_points(points: Any, what: str = "points") -> np.ndarray:

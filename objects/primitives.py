@@ -30,6 +30,18 @@ SPHERE_SUBDIVISIONS = 3
 REVOLVE_SECTIONS = 64
 
 
+#: Shape codes of :meth:`Box.sdf_spec` and the others (prehension.server.kernels.primitives).
+SDF_BOX, SDF_SPHERE, SDF_CYLINDER, SDF_FRUSTUM = 0, 1, 2, 3
+
+
+def _sdf_params(*values: float) -> np.ndarray:
+    """(4,) float: the shape's parameters padded with zeros (left writeable: the compiled
+    kernels take one array type, and a read-only one would be another)."""
+    p = np.zeros(4)
+    p[:len(values)] = values
+    return p
+
+
 def _radial(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance from local Z (n,) and the unit radial direction (n, 2) (+X on the axis)."""
     r = np.hypot(q[:, 0], q[:, 1])
@@ -71,6 +83,14 @@ class Box(SolidObject):
         values = {str(i): v for i, v in enumerate(e)}
         self._extents = np.array([positive_length(values, str(i), "box extents") for i in range(3)])
         self._half = 0.5 * self._extents
+        self._sdf_params = _sdf_params(*self._half)
+
+
+    def sdf_spec(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """(kind, params (4,), pose (4, 4)) for the compiled signed distance
+        (prehension.server.kernels.primitives): kind SDF_BOX, params the half extents x, y, z (metres). Both
+        arrays are the object's own, not copies: read them, never write them."""
+        return SDF_BOX, self._sdf_params, self._pose
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Box:
@@ -166,6 +186,14 @@ class Sphere(SolidObject):
     def __init__(self, radius: float, pose: Any = None):
         super().__init__(pose)
         self._radius = positive_length({"radius": radius}, "radius", self.shape)
+        self._sdf_params = _sdf_params(self._radius)
+
+
+    def sdf_spec(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """(kind, params (4,), pose (4, 4)) for the compiled signed distance
+        (prehension.server.kernels.primitives): kind SDF_SPHERE, params the radius (metres). Both
+        arrays are the object's own, not copies: read them, never write them."""
+        return SDF_SPHERE, self._sdf_params, self._pose
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Sphere:
@@ -208,6 +236,14 @@ class Cylinder(SolidObject):
         given = {"radius": radius, "height": height}
         self._radius = positive_length(given, "radius", self.shape)
         self._height = positive_length(given, "height", self.shape)
+        self._sdf_params = _sdf_params(self._radius, 0.5 * self._height)
+
+
+    def sdf_spec(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """(kind, params (4,), pose (4, 4)) for the compiled signed distance
+        (prehension.server.kernels.primitives): kind SDF_CYLINDER, params radius, half height (metres). Both
+        arrays are the object's own, not copies: read them, never write them."""
+        return SDF_CYLINDER, self._sdf_params, self._pose
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Cylinder:
@@ -279,6 +315,7 @@ class Frustum(SolidObject):
         self._height = positive_length(given, "height", self.shape)
         if self._r0 == 0.0 and self._r1 == 0.0:
             raise ObjectError("frustum params: bottom_radius and top_radius cannot both be 0")
+        self._sdf_params = _sdf_params(self._r0, self._r1, self._height)
         hz = 0.5 * self._height
         # Profile segments in the (r, z) half-plane: bottom cap, side, top cap (the axis
         # segment closing the polygon is not surface).
@@ -286,6 +323,13 @@ class Frustum(SolidObject):
         self._seg_b = np.array([[self._r0, -hz], [self._r1, hz], [0.0, hz]])
         side = np.array([self._height, self._r0 - self._r1])
         self._seg_normal = np.array([[0.0, -1.0], side / np.linalg.norm(side), [0.0, 1.0]])
+
+
+    def sdf_spec(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """(kind, params (4,), pose (4, 4)) for the compiled signed distance
+        (prehension.server.kernels.primitives): kind SDF_FRUSTUM, params bottom radius, top radius,
+        height (metres). Both arrays are the object's own, not copies: read them, never write them."""
+        return SDF_FRUSTUM, self._sdf_params, self._pose
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], pose: Any = None) -> Frustum:

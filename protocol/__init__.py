@@ -44,19 +44,16 @@ from prehension.protocol.errors import (
 )
 from prehension.protocol.fields import MAX_DEPTH, MAX_NAME_LEN, FrozenMap
 from prehension.protocol.messages import (
-    HAND_SIDES,
     HAND_VALUES,
     VERSION,
     Event,
     Hand,
-    HandState,
     Message,
-    Model,
-    Posture,
     Scene,
     SceneObject,
-    SourceFrame,
 )
+from prehension.protocol.model import BodyVolume, Model
+from prehension.protocol.posture import HAND_SIDES, HandState, Posture, SourceFrame
 
 __all__ = [
     "VERSION",
@@ -75,6 +72,7 @@ __all__ = [
     "HAND_SIDES",
     "Hand",
     "Model",
+    "BodyVolume",
     "Posture",
     "HandState",
     "SourceFrame",

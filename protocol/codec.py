@@ -18,8 +18,9 @@ import numpy as np
 
 from prehension.protocol.errors import DecodeError, MessageTooLarge, ValidationError
 from prehension.protocol.fields import _F4, _F32_MAX, check_name, check_uint
-from prehension.protocol.messages import (HAND_SIDES, VERSION, Event, Hand, HandState, Message, Model, Posture, Scene,
-                               SourceFrame, check_version)
+from prehension.protocol.messages import VERSION, Event, Hand, Message, Scene, check_version
+from prehension.protocol.model import Model
+from prehension.protocol.posture import HAND_SIDES, HandState, Posture, SourceFrame
 
 __all__ = ["DEFAULT_MAX_SIZE", "MAX_TOPIC_LEN", "encode", "decode", "unpack_map", "pack_map",
            "stream_unpacker"]

@@ -38,7 +38,9 @@ __all__ = [
     "decode_reply",
 ]
 
-#: Top-level request keys that are not command fields.
+#: Top-level request keys that are not command fields: the decoder takes them out of
+#: ``args`` and :func:`prehension.protocol.commands.parse_command` ignores them (a whole
+#: request map can be parsed as it is, ``type`` included, even strictly).
 RESERVED_KEYS = frozenset({"v", "type", "id", "cmd"})
 #: An ``id`` is any msgpack value, but a small one: at most this deep.
 MAX_ID_DEPTH = 4

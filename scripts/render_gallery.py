@@ -137,7 +137,6 @@ class GalleryError(Exception):
 def prehension(*args: str) -> subprocess.CompletedProcess[str]:
     """Run ``python -m prehension ARGS`` from the checkout; raise GalleryError on failure."""
     env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     env.setdefault("MPLBACKEND", "Agg")
     proc = subprocess.run([sys.executable, "-m", "prehension", *args], cwd=ROOT, env=env,
                           capture_output=True, text=True)

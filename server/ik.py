@@ -24,13 +24,14 @@ from __future__ import annotations
 import math
 
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import lru_cache
 
 import numpy as np
 
+from prehension.kinematics.model import ARM_DOFS, NATURAL_ARM_DEG, PREFIX, ActorModel, ModelError, _side
 from prehension.server.errors import ServerError
 from prehension.server.kernels import ik as ik_kernel
-from prehension.kinematics.model import ARM_DOFS, NATURAL_ARM_DEG, PREFIX, ActorModel, _side
+from prehension.server.kernels.ik import ArmTables, IKParams
 
 #: Success thresholds (the issue's targets).
 POSITION_TOLERANCE = 1e-3  # metres
@@ -67,60 +68,28 @@ class IKResult:
     hand_center: np.ndarray  # (4, 4) pose reached
 
 
-@dataclass(frozen=True, eq=False)
-class ArmChain:
-    """One side's arm as flat arrays (radians, metres, rest-aligned frames)."""
-
-    dofs: np.ndarray  # (11,) indices into the actor's DOF vector
-    offsets: np.ndarray  # (11, 3) each joint's offset in the previous joint's frame
-    axes: np.ndarray  # (11, 3)
-    skew: np.ndarray  # (11, 3, 3)
-    skew2: np.ndarray  # (11, 3, 3)
-    tool_offset: np.ndarray  # (3,) hand center in the wrist_pivot frame
-    tool_rotation: np.ndarray  # (3, 3)
-    lower: np.ndarray  # (11,) radians
-    upper: np.ndarray
-    natural: np.ndarray  # (11,) radians
-
-
 @lru_cache(maxsize=64)
-def arm_chain(model: ActorModel, side: str) -> ArmChain:
+def arm_chain(model: ActorModel, side: str) -> ArmTables:
+    """One side's arm as the kernel's flat arrays (radians, metres, rest-aligned
+    frames); cached per model and side. ModelError when the arm DOFs do not form a
+    chain from the body frame to the hand center."""
     prefix = PREFIX[_side(side)]
     joints = [model.joint(prefix + d) for d in ARM_DOFS]
-    for parent, child in zip(joints, joints[1:]):
-        assert model.joint_parent[child] == parent, "arm DOFs must form a chain"
-    assert model.joint_parent[joints[0]] < 0, "the clavicle hangs off the body frame"
+    if any(model.joint_parent[child] != parent for parent, child in zip(joints, joints[1:])):
+        raise ModelError(f"the {side} arm DOFs must form a chain")
+    if model.joint_parent[joints[0]] >= 0:
+        raise ModelError(f"the {side} clavicle must hang off the body frame")
     hc = model.hand_center_joint(side)
-    assert model.joint_parent[hc] == joints[-1]
-    axes = model.joint_axis[joints]
-    K = np.zeros((11, 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = axes[:, 2], -axes[:, 1], axes[:, 0]
-    dofs = np.array([model.dof(prefix + d) for d in ARM_DOFS])
+    if model.joint_parent[hc] != joints[-1]:
+        raise ModelError(f"the {side} hand center must hang off the wrist")
+    dofs = np.array([model.dof(prefix + d) for d in ARM_DOFS], dtype=np.int64)
     limits = np.radians(model.dof_limits[dofs])
     natural = np.radians([NATURAL_ARM_DEG.get(d, 0.0) for d in ARM_DOFS])
-    return ArmChain(dofs, model.joint_offset[joints].copy(), axes.copy(), K, K @ K,
-                    model.joint_offset[hc].copy(), model.joint_rotation[hc].copy(),
-                    limits[:, 0].copy(), limits[:, 1].copy(), natural)
-
-
-def chain_fk(chain: ArmChain, theta: np.ndarray):
-    """Batched chain FK. theta (B, 11) radians -> joint rotations (B, 11, 3, 3),
-    joint positions (B, 11, 3), hand-center rotation (B, 3, 3), position (B, 3)."""
-    s = np.sin(theta)[..., None, None]
-    c = np.cos(theta)[..., None, None]
-    local = np.eye(3) + s * chain.skew + (1.0 - c) * chain.skew2
-    B = theta.shape[0]
-    Rw = np.empty((B, 11, 3, 3))
-    pw = np.empty((B, 11, 3))
-    R = np.broadcast_to(np.eye(3), (B, 3, 3))
-    p = np.zeros((B, 3))
-    for i in range(11):
-        p = p + R @ chain.offsets[i]
-        R = R @ local[:, i]
-        Rw[:, i] = R
-        pw[:, i] = p
-    return Rw, pw, R @ chain.tool_rotation, p + R @ chain.tool_offset
+    return ArmTables(dofs, np.ascontiguousarray(model.joint_offset[joints], dtype=np.float64),
+                     np.ascontiguousarray(model.joint_axis[joints], dtype=np.float64),
+                     np.ascontiguousarray(model.joint_offset[hc], dtype=np.float64),
+                     np.ascontiguousarray(model.joint_rotation[hc], dtype=np.float64),
+                     np.ascontiguousarray(limits[:, 0]), np.ascontiguousarray(limits[:, 1]), natural)
 
 
 _ORIENTATION_TOLERANCE_RAD = math.radians(ORIENTATION_TOLERANCE_DEG)
@@ -181,6 +150,10 @@ class ArmIK:
         random_starts = mid + half * rng.uniform(-RESTART_SPREAD, RESTART_SPREAD, size=(max(restarts - 1, 0), 11))
         self._starts = np.ascontiguousarray(np.vstack([c.natural[None], random_starts])[:max(restarts, 0)])
         self._no_starts = np.zeros((0, 11))
+        #: the kernel's parameters (server/kernels/live.py takes them too, for glove frames)
+        self.params = IKParams(self.orientation_weight * ORIENTATION_SCALE, self.max_iterations, NULL_SPACE_GAIN,
+                               DAMPING, MAX_STEP_RAD, 0.5 * POSITION_TOLERANCE, _HALF_ORIENTATION_TOLERANCE_RAD,
+                               POSITION_TOLERANCE, _ORIENTATION_TOLERANCE_RAD)
 
     def solve(self, target: np.ndarray, initial: np.ndarray | None = None) -> IKResult:
         """Solve one target (4, 4) from ``initial`` (n,) degrees (default: rest)."""
@@ -209,37 +182,12 @@ class ArmIK:
         q = np.asarray(current, float)
         if q.shape != (self.model.n_dofs,) or not math.isfinite(q.sum()):
             raise IKError(f"current posture must be {self.model.n_dofs} finite degrees")
-        c = self.chain
         # (the iteration clamps to the limits from its first step: no clamping here)
-        theta, pe, oe, its, reason, reached = ik_kernel.solve_batch(
-            c.offsets, c.axes, c.tool_offset, c.tool_rotation, c.lower, c.upper, c.natural, T[None],
-            np.radians(q[c.dofs])[None], self._no_starts, self.orientation_weight * ORIENTATION_SCALE,
-            self.max_iterations, NULL_SPACE_GAIN, DAMPING, MAX_STEP_RAD,
-            0.5 * POSITION_TOLERANCE, _HALF_ORIENTATION_TOLERANCE_RAD, POSITION_TOLERANCE,
-            _ORIENTATION_TOLERANCE_RAD)
-        posture = q.copy()
-        posture[c.dofs] = np.degrees(theta[0])
-        pe0, oe0 = float(pe[0]), math.degrees(float(oe[0]))
-        ok = pe0 <= POSITION_TOLERANCE and (self.orientation_weight == 0 or oe0 <= ORIENTATION_TOLERANCE_DEG)
-        return IKResult(posture, ok, pe0, oe0, int(its[0]),
-                        "converged" if ok else
-                        ("iteration_limit" if reason[0] == ik_kernel.ITERATION_LIMIT else "unreachable"), reached[0])
-
-    @cached_property
-    def track_kernel_args(self) -> tuple:
-        """``ik_kernel.solve_one``'s arguments but the target and the start, as
-        :meth:`track` passes them: (chain DOF indices, offsets, axes, tool offset, tool
-        rotation, lower, upper, natural) and (weight, max iterations, null-space gain,
-        damping, max step, position and orientation tolerances). For a caller that
-        runs the solve inside its own kernel (server/kernels/live.py)."""
-        c = self.chain
-        return ((np.asarray(c.dofs, dtype=np.int64), c.offsets, c.axes, c.tool_offset, c.tool_rotation, c.lower,
-                 c.upper, c.natural),
-                (self.orientation_weight * ORIENTATION_SCALE, self.max_iterations, NULL_SPACE_GAIN, DAMPING,
-                 MAX_STEP_RAD, 0.5 * POSITION_TOLERANCE, _HALF_ORIENTATION_TOLERANCE_RAD))
+        return self._solve(T[None], q[None], self._no_starts)[0]
 
     def reached(self, position_error: float, orientation_error_rad: float) -> bool:
-        """Whether a solve with these errors counts as a success (as ``IKResult.success``)."""
+        """Whether a solve with these errors (metres, radians) counts as a success: the
+        one definition of ``IKResult.success``."""
         return position_error <= POSITION_TOLERANCE and (
             self.orientation_weight == 0 or math.degrees(orientation_error_rad) <= ORIENTATION_TOLERANCE_DEG)
 
@@ -258,29 +206,22 @@ class ArmIK:
         return np.broadcast_to(np.minimum(np.maximum(q, lo), hi), (B, n))
 
     def _solve(self, T: np.ndarray, q0: np.ndarray, starts: np.ndarray | None = None) -> list[IKResult]:
+        """The one kernel call: targets T (B, 4, 4) from postures q0 (B, n) degrees
+        (broadcastable), restarting from ``starts`` (S, 11) radians (default: the
+        restart table)."""
         c = self.chain
         theta0 = np.ascontiguousarray(np.radians(q0[:, c.dofs]))
         theta, pe, oe, its, reason, reached = ik_kernel.solve_batch(
-            c.offsets, c.axes, c.tool_offset, c.tool_rotation, c.lower, c.upper, c.natural,
-            np.ascontiguousarray(T), theta0, self._starts if starts is None else starts,
-            self.orientation_weight * ORIENTATION_SCALE,
-            self.max_iterations, NULL_SPACE_GAIN, DAMPING, MAX_STEP_RAD,
-            0.5 * POSITION_TOLERANCE, np.radians(0.5 * ORIENTATION_TOLERANCE_DEG),
-            POSITION_TOLERANCE, np.radians(ORIENTATION_TOLERANCE_DEG))
-        ok = self._ok(pe, oe)
+            c, self.params, np.ascontiguousarray(T), theta0, self._starts if starts is None else starts)
         q = np.array(q0)  # q0 may be a broadcast view
         q[:, c.dofs] = np.degrees(theta)
-        oe_deg = np.degrees(oe)
-        return [IKResult(q[b], bool(ok[b]), float(pe[b]), float(oe_deg[b]), int(its[b]),
-                         "converged" if ok[b] else
-                         ("iteration_limit" if reason[b] == ik_kernel.ITERATION_LIMIT else "unreachable"),
-                         reached[b]) for b in range(T.shape[0])]
-
-    def _ok(self, pe: np.ndarray, oe: np.ndarray) -> np.ndarray:
-        ok = pe <= POSITION_TOLERANCE
-        if self.orientation_weight > 0:
-            ok &= np.degrees(oe) <= ORIENTATION_TOLERANCE_DEG
-        return ok
+        out = []
+        for b, (p, o) in enumerate(zip(pe.tolist(), oe.tolist())):
+            ok = self.reached(p, o)
+            out.append(IKResult(q[b], ok, p, math.degrees(o), int(its[b]), "converged" if ok else
+                                ("iteration_limit" if reason[b] == ik_kernel.ITERATION_LIMIT else "unreachable"),
+                                reached[b]))
+        return out
 
 
 def pose_from(position, rotation=None) -> np.ndarray:

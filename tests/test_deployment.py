@@ -28,7 +28,7 @@ from typing import Any
 
 import pytest
 
-from tests.conftest import ROOT
+from tests.support.processes import ROOT
 
 COMPOSE = ROOT / "docker-compose.yml"
 DOCKERFILE = ROOT / "Dockerfile"
@@ -275,7 +275,10 @@ def test_dockerfile_one_image_non_root_entrypoint() -> None:
     assert len(entry) == 1 and json.loads(entry[0].split(None, 1)[1]) == ["prehension"]
     # everything the image installs from is copied in, and examples/ for --scenario
     copied = " ".join(ln for ln in instructions if ln.upper().startswith("COPY "))
-    for part in ("pyproject.toml", "prehension", "protocol", "server", "glove_daemon", "clients", "examples"):
+    import tomllib
+
+    folders = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"].values()
+    for part in ("pyproject.toml", *folders, "examples"):
         assert re.search(rf"(?<![\w/]){part}(?![\w])", copied), part
     ignored = (ROOT / ".dockerignore").read_text().split()
     assert "examples" not in ignored and ".git" in ignored
@@ -331,7 +334,7 @@ def test_gallery_script_renders_a_grasp_picture(tmp_path: Path) -> None:
     import numpy as np
     from PIL import Image
 
-    from tests.conftest import cli_env
+    from tests.support.processes import cli_env
 
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "render_gallery.py"), "--out", str(tmp_path),
                            "--work", str(tmp_path / "work"), "--only", "grasp_tripod"],

@@ -63,22 +63,34 @@ def part_of(module: str) -> str:
     return module.split(".")[0]
 
 
-def imports_of(path: Path, module: str) -> list[tuple[int, str]]:
-    """(line, imported dotted name) for every import in the file, inner scopes too.
-    Names of the package come back without 'prehension.'; `from X import y` gives
-    X.y when X.y is a module, else X."""
+def _typing_only(tree: ast.Module) -> set[int]:
+    """ids of the import nodes inside ``if TYPE_CHECKING:`` blocks: they never run, so
+    they make no circle (they must still respect the floors)."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            out |= {id(n) for stmt in node.body for n in ast.walk(stmt) if isinstance(n, (ast.Import, ast.ImportFrom))}
+    return out
+
+
+def imports_of(path: Path, module: str) -> list[tuple[int, str, bool]]:
+    """(line, imported dotted name, runs) for every import in the file, inner scopes
+    too; ``runs`` is False inside ``if TYPE_CHECKING:``. `from X import y` gives X and
+    X.y (whichever of them is a module counts)."""
     tree = ast.parse(path.read_text(), str(path))
+    typing_only = _typing_only(tree)
     out = []
     for node in ast.walk(tree):
+        runs = id(node) not in typing_only
         if isinstance(node, ast.Import):
-            out += [(node.lineno, a.name) for a in node.names]
+            out += [(node.lineno, a.name, runs) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 raise AssertionError(f"{path}:{node.lineno}: relative import (use the absolute prehension.* name)")
             base = node.module or ""
             if base != "prehension":  # the root package's __init__ is empty: only its parts count
-                out.append((node.lineno, base))
-            out += [(node.lineno, f"{base}.{a.name}") for a in node.names]
+                out.append((node.lineno, base, runs))
+            out += [(node.lineno, f"{base}.{a.name}", runs) for a in node.names]
     return out
 
 
@@ -102,7 +114,7 @@ def graph() -> tuple[dict[str, set[str]], list[str]]:
     problems = []
     for module, path in known.items():
         where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
-        for line, name in imports_of(path, module):
+        for line, name, runs in imports_of(path, module):
             top = name.split(".")[0]
             if top in RESTRICTED and not any(module == a or module.startswith(a + ".") for a in RESTRICTED[top]):
                 problems.append(f"{where}:{line}: {module} imports {top}")
@@ -111,7 +123,8 @@ def graph() -> tuple[dict[str, set[str]], list[str]]:
             target = internal(name, known)
             if target is None or target == module:
                 continue
-            edges[module].add(target)
+            if runs:
+                edges[module].add(target)
             src, dst = part_of(module), part_of(target)
             if src != dst and dst not in FLOORS[src]:
                 problems.append(f"{where}:{line}: {module} imports {target} "

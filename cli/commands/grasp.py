@@ -17,17 +17,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
                           "2 on bad input.")
     add_object_arguments(parser)
     parser.add_argument("--strategy", choices=STRATEGIES, default="auto", help="override Table 1's strategy")
-    parser.add_argument("--mu", type=positive_float, default=0.5, help="friction coefficient (default 0.5)")
+    parser.add_argument("--mu", type=positive_float, default=None,
+                        help="friction coefficient (default: the grasp quality's, 0.5)")
     parser.add_argument("--json", action="store_true", help="print one JSON document")
 
 
 def run(args: argparse.Namespace) -> int:
     from prehension.server.errors import REQUEST_ERRORS
     from prehension.server.grasp.pipeline import grasp
+    from prehension.server.grasp.quality import DEFAULT_MU
 
+    mu = DEFAULT_MU if args.mu is None else args.mu
     model, obj, _ = build_scene(args)
     try:
-        out = grasp(model, obj, strategy=args.strategy, sides=sides_for(args), part=args.part, mu=args.mu)
+        out = grasp(model, obj, strategy=args.strategy, sides=sides_for(args), part=args.part, mu=mu)
     except REQUEST_ERRORS as exc:
         raise CliError(str(exc)) from None
     data = out.to_dict()
@@ -47,6 +50,6 @@ def run(args: argparse.Namespace) -> int:
               f"deepest {max(h.max_penetration, 0) * 1000:.2f} mm")
     if out.quality:
         print(f"  quality: epsilon {out.quality.epsilon:.4f} (hard), {out.quality_soft.epsilon:.4f} (soft), "
-              f"volume {out.quality.volume:.3g}, mu {args.mu}")
+              f"volume {out.quality.volume:.3g}, mu {mu}")
     print(f"  {out.reason}; {sum(out.timings_ms.values()):.1f} ms")
     return 0 if out.holds else 1

@@ -6,8 +6,8 @@ import argparse
 import signal
 import sys
 
-from prehension.options import add_key_arguments
 from prehension.cli import CliError, positive_float, print_json
+from prehension.options import add_key_arguments
 
 DEFAULT_SERVER = "tcp://127.0.0.1:7302"
 
@@ -27,9 +27,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from prehension.transport.client_keys import load_client_keys, silence_hint
-    from prehension.protocol.recording import RecordingError
     from prehension.clients.recorder import record
+    from prehension.protocol.recording import RecordingError
+    from prehension.transport.client_keys import load_client_keys, silence_hint
     from prehension.transport.security import KeysError
 
     stop = {"flag": False}

@@ -6,8 +6,8 @@ import argparse
 import re
 import sys
 
-from prehension.options import add_key_arguments
 from prehension.cli import CliError, positive_float, print_json
+from prehension.options import add_key_arguments
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -65,41 +65,27 @@ def _live_timeline(endpoint: str, duration: float, keys=None):
     """(timeline, messages received) of ``duration`` seconds of a live PUB stream."""
     import time
 
-    import zmq
-
     from prehension import protocol
-    from prehension.clients.recorder import open_subscriber
+    from prehension.clients.subscriber import Subscriber
     from prehension.clients.timeline import Timeline
 
     tl = Timeline()
-    sock = open_subscriber(endpoint, keys=keys)
     end = time.monotonic() + duration
-    received = 0
-    try:
+    with Subscriber(endpoint, keys=keys) as sub:
         while (left := end - time.monotonic()) > 0:
-            if not sock.poll(int(min(left, 0.2) * 1000) + 1):
-                continue
-            for _ in range(1000):
-                try:
-                    frames = sock.recv_multipart(zmq.NOBLOCK)
-                except zmq.Again:
-                    break
-                received += 1
-                try:
-                    tl.feed(time.time_ns(), protocol.decode(frames))
-                except protocol.ProtocolError:
-                    tl.invalid += 1
-    finally:
-        sock.close(0)
+            for got in sub.messages(min(left, 0.2)):
+                if not isinstance(got.message, protocol.ProtocolError):
+                    tl.feed(got.t_ns, got.message)
+    tl.invalid += sub.invalid
     tl.finish()
-    return tl, received
+    return tl, sub.received
 
 
 def run(args: argparse.Namespace) -> int:
-    from prehension.transport.client_keys import load_client_keys, silence_hint
     from prehension.clients.errors import ClientError
     from prehension.clients.renderer import RenderOptions, render
     from prehension.clients.timeline import frame_times, load_timeline, parse_frames
+    from prehension.transport.client_keys import load_client_keys, silence_hint
     from prehension.transport.security import KeysError
 
     if (args.recording is None) == (args.server is None):

@@ -84,12 +84,12 @@ def run(args: argparse.Namespace) -> int:
     if args.compile_only:
         import time
 
-        from prehension.server.service import MotionServer
+        from prehension.server.warm_up import warm_up
 
         t0 = time.monotonic()
         print("motion server: loading its compiled kernels (compiling them if this machine has none "
               "cached yet: ~30 s)", file=sys.stderr, flush=True)
-        MotionServer.warm_up()
+        warm_up()
         print(f"motion server: kernels ready ({time.monotonic() - t0:.1f} s)", file=sys.stderr, flush=True)
         return 0
     settings = _settings(args)
@@ -97,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
     from prehension.server.errors import REQUEST_ERRORS
     from prehension.server.scenario.file import load_scenario
     from prehension.server.service import MotionServer
+    from prehension.server.warm_up import warm_up
 
     scenario = None
     if settings["scenario"]:
@@ -137,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         raise
     logging.getLogger("server").info("loading the compiled kernels (a machine's first start compiles them: "
                                      "~30 s; `prehension server --compile-only` does it ahead)")
-    service.warm_up()
+    warm_up()
     signal.signal(signal.SIGTERM, lambda *_: service.stop())
     signal.signal(signal.SIGINT, lambda *_: service.stop())
     print(f"motion server: publishing on {service.pub_endpoint}, commands on {service.cmd_endpoint}, "

@@ -112,24 +112,21 @@ def run_web(args: argparse.Namespace) -> int:
 def run_text(args: argparse.Namespace) -> int:
     import time
 
-    import zmq
-
     from prehension import protocol
-    from prehension.transport.client_keys import load_client_keys, silence_hint
     from prehension.clients.monitor import MonitorState
-    from prehension.clients.recorder import open_subscriber
+    from prehension.clients.subscriber import Subscriber
+    from prehension.transport.client_keys import load_client_keys, silence_hint
     from prehension.transport.security import KeysError
 
     state = MonitorState(window=args.window)
     try:
         keys = load_client_keys(args.keys, args.key_name)
-        sock = open_subscriber(args.server, keys=keys)
+        sub = Subscriber(args.server, keys=keys)
     except KeysError as exc:
         raise CliError(str(exc)) from None
     tty = sys.stdout.isatty() and not args.once
     start = time.monotonic()
     next_draw = start + args.interval
-    invalid = 0
     try:
         while True:
             now = time.monotonic()
@@ -141,33 +138,26 @@ def run_text(args: argparse.Namespace) -> int:
                                    f"{silence_hint(keys)}")
                 if state.first_ns is not None and time.time_ns() - state.first_ns >= state.window_ns:
                     break
-            if sock.poll(50):
-                for _ in range(1000):
-                    try:
-                        frames = sock.recv_multipart(zmq.NOBLOCK)
-                    except zmq.Again:
-                        break
-                    try:
-                        state.feed(time.time_ns(), protocol.decode(frames))
-                    except protocol.ProtocolError:
-                        invalid += 1
+            for got in sub.messages(0.05):
+                if not isinstance(got.message, protocol.ProtocolError):
+                    state.feed(got.t_ns, got.message)
             if not args.once and time.monotonic() >= next_draw:
                 next_draw += args.interval
                 text = state.table(time.time_ns(), args.server)
-                if invalid:
-                    text += f"\n{invalid} invalid messages dropped"
-                if state.messages == 0 and invalid == 0 and time.monotonic() - start >= args.timeout:
+                if sub.invalid:
+                    text += f"\n{sub.invalid} invalid messages dropped"
+                if sub.received == 0 and time.monotonic() - start >= args.timeout:
                     text += f"\nno answer from {args.server} in {time.monotonic() - start:.1f} s: {silence_hint(keys)}"
                 sys.stdout.write(("\x1b[H\x1b[2J" if tty else "") + text + "\n" + ("" if tty else "\n"))
                 sys.stdout.flush()
     except KeyboardInterrupt:
         pass
     finally:
-        sock.close(0)
+        sub.close()
     if args.once:
         text = state.table(time.time_ns(), args.server)
-        if invalid:
-            text += f"\n{invalid} invalid messages dropped"
+        if sub.invalid:
+            text += f"\n{sub.invalid} invalid messages dropped"
         print(text)
     return 0
 

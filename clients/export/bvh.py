@@ -35,8 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from prehension import protocol
-from prehension.clients.errors import ExportError
-from prehension.clients.timeline import Timeline, frame_times
+from prehension.clients.timeline import Timeline, actor_model, frame_times
+from prehension.kinematics.fk import forward_kinematics
+from prehension.kinematics.model import ActorModel
 
 log = logging.getLogger(__name__)
 
@@ -76,31 +77,13 @@ def euler_zxy(r: np.ndarray) -> np.ndarray:
     return np.stack([z, x, y], axis=-1)
 
 
-def _reference_model(msg: protocol.Model):
-    """This version's model for the actor's height: it gives the joint axes and fixed
-    rotations, which do not depend on the actor's size. ExportError if the recorded
-    layout (names, parents) is not this model's."""
-    from prehension.kinematics.model import ModelError, build_model
-
-    try:
-        ref = build_model(msg.height)
-    except ModelError as exc:
-        raise ExportError(f"actor {msg.actor!r}: {exc}") from None
-    if (tuple(ref.joint_names) != tuple(msg.joint_names) or tuple(ref.dof_names) != tuple(msg.dof_names)
-            or tuple(int(p) for p in ref.joint_parent) != tuple(msg.joint_parents)):
-        raise ExportError(f"actor {msg.actor!r}: the recorded joint/DOF layout differs from this "
-                          "version's model (recorded by another server version?)")
-    return ref
-
-
 def bvh_skeleton(msg: protocol.Model, postures: list[protocol.Posture],
-                 bases: np.ndarray | None = None) -> tuple[list[BvhJoint], object]:
-    """The BVH nodes of an actor and its reference model (see the module docstring).
+                 bases: np.ndarray | None = None) -> tuple[list[BvhJoint], ActorModel]:
+    """The BVH nodes of an actor and its kinematic model (from the model message's tree,
+    :func:`prehension.clients.timeline.actor_model`; see the module docstring).
     ``postures`` (at least one) give the offsets; ``bases`` (len(postures), 4, 4) the
     actor's base pose at each (default: ``msg.base`` for all)."""
-    from prehension.kinematics.fk import forward_kinematics
-
-    ref = _reference_model(msg)
+    ref = actor_model(msg)
     if bases is None:
         bases = np.broadcast_to(np.asarray(msg.base, float), (len(postures), 4, 4))
     pick = np.arange(0, len(postures), max(1, len(postures) // 50))[:50]
@@ -179,9 +162,8 @@ def default_fps(postures: list[protocol.Posture]) -> float:
 
 def bvh_text(timeline: Timeline, actor: str, *, fps: float | None = None, scale: float = 1.0) -> tuple[str, dict]:
     """The BVH file of ``actor`` and a summary ``{actor, frames, fps, channels, joints}``.
-    Raises ExportError for an unknown actor or a layout this version cannot map."""
-    from prehension.kinematics.fk import forward_kinematics
-
+    Raises ExportError for an unknown actor, or for an old recording without a kinematic
+    tree whose layout is not this version's model."""
     timeline.check_actors([actor])
     postures = timeline.postures[actor]
     first = timeline.model_at(actor, postures[0].t_ns)

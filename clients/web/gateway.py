@@ -40,14 +40,13 @@ from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Response
 
 from prehension import protocol
-from prehension.transport.client_keys import ClientKeys, silence_hint
+from prehension.clients.subscriber import TOPICS
 from prehension.clients.web.state import ClientSlots, LatestState, WebError, browser_json
+from prehension.transport.client_keys import ClientKeys, silence_hint
 from prehension.transport.security import KeysError
 
 log = logging.getLogger(__name__)
 
-#: Topic prefixes the gateway subscribes to on the server's PUB socket.
-TOPICS = (b"model/", b"posture/", b"scene", b"event")
 #: Static files: URL path -> (package file, content type).
 STATIC = {
     "/": ("index.html", "text/html; charset=utf-8"),

@@ -20,6 +20,9 @@ from typing import Iterable
 import numpy as np
 
 from prehension import protocol
+from prehension.kinematics.fk import forward_kinematics, sensor_spheres
+from prehension.kinematics.model import build_model
+from prehension.kinematics.wire import model_message
 
 
 def yaw_pose(position: Iterable[float], yaw_deg: float) -> np.ndarray:
@@ -54,8 +57,6 @@ class SyntheticStream:
 
     def __init__(self, actors: Iterable[SyntheticActor] = DEFAULT_ACTORS, period_s: float = 2.0,
                  height: float = 1.75) -> None:
-        from prehension.kinematics.model import build_model
-
         self.actors = tuple(actors)
         self.period_s = period_s
         self.model = build_model(height)
@@ -66,11 +67,7 @@ class SyntheticStream:
         self._cup_pose = np.eye(4)
 
     def models(self) -> list[protocol.Model]:
-        m = self.model
-        return [protocol.Model(a.name, m.dof_names, m.dof_limits, m.joint_names,
-                               tuple(int(p) for p in m.joint_parent), m.sensor_names,
-                               tuple(int(j) for j in m.sensor_joint), m.height, self.bases[a.name])
-                for a in self.actors]
+        return [model_message(a.name, self.model, self.bases[a.name]) for a in self.actors]
 
     def dofs_at(self, actor: SyntheticActor, t_s: float) -> tuple[np.ndarray, float]:
         """(n,) degrees and hand closure 0..1 of one actor at ``t_s``."""
@@ -92,8 +89,6 @@ class SyntheticStream:
                  source_capture_ns: int | None = None) -> list[protocol.Posture]:
         """One posture per actor at ``t_s``. ``t_ns`` defaults to ``time.time_ns()``
         taken after the kinematics, as a server stamps a posture it has just computed."""
-        from prehension.kinematics.fk import forward_kinematics, sensor_spheres
-
         m = self.model
         computed = []
         for i, actor in enumerate(self.actors):

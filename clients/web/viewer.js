@@ -1,6 +1,6 @@
 // prehension web viewer: a Canvas 2-D perspective wireframe renderer fed by the
 // gateway's WebSocket (/ws). No library, no network access beyond this page's own
-// server. World frame: metres, Z up (DESIGN.md). Messages: see docs/web_viewer.md.
+// server. World frame: metres, Z up (docs/protocol.md). Messages: see docs/web_viewer.md.
 "use strict";
 (function () {
   const PALETTE = ["#4ea1ff", "#ffb000", "#c678dd", "#56d4c8", "#f78c6c", "#e5e07b", "#ff79c6", "#9aa5ff"];

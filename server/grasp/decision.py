@@ -23,14 +23,13 @@ the hand (:class:`HandMeasures`), and documented in docs/planner.md.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 
-import numpy as np
 
 from prehension.kinematics import anthropometry as A
 from prehension.server.errors import ServerError
 from prehension.kinematics.model import ActorModel
+from prehension.objects.bounds import bounding_primitive
 
 #: Fraction of hand length: the largest object one hand holds (~8.5 cm for a 19 cm
 #: hand). Measured on our own hand model: one-hand wraps reach force closure up to a
@@ -187,34 +186,6 @@ def decide_primitive(shape: str, params: dict, m: HandMeasures, part: str | None
         return _decision(shape, "large", f"{part} part diameter", d, "small", m, "wrap", part, bounding,
                          f"frustum's {part} part ({d * 100:.1f} cm): wrap")
     raise DecisionError(f"cannot decide on shape {shape!r}")
-
-
-def bounding_primitive(obj) -> tuple[str, dict, np.ndarray]:
-    """The tightest of a mesh's oriented bounding box, bounding sphere and bounding
-    cylinder (around the box's longest axis): (shape, params, pose (4, 4) of that volume
-    in the mesh's local frame)."""
-    world_box, ext = obj.oriented_bounds()
-    to_box = np.linalg.inv(obj.pose) @ world_box
-    ext = np.asarray(ext, float)
-    vertices = np.asarray(obj.local_mesh().vertices)
-    centre = to_box[:3, 3]
-    r_sphere = float(np.linalg.norm(vertices - centre, axis=1).max())
-    order = np.argsort(ext)
-    axis = to_box[:3, order[2]]
-    rel = vertices - centre
-    r_cyl = float(np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1).max())
-    volumes = {"box": float(np.prod(ext)), "sphere": 4 / 3 * math.pi * r_sphere**3,
-               "cylinder": math.pi * r_cyl**2 * ext[order[2]]}
-    best = min(volumes, key=volumes.get)
-    if best == "box":
-        return "box", {"extents": ext.tolist()}, to_box
-    pose = np.eye(4)
-    pose[:3, 3] = centre
-    if best == "sphere":
-        return "sphere", {"radius": r_sphere}, pose
-    x = to_box[:3, order[0]]
-    pose[:3, :3] = np.column_stack([x, np.cross(axis, x), axis])
-    return "cylinder", {"radius": r_cyl, "height": float(ext[order[2]])}, pose
 
 
 def decide(obj, m: HandMeasures, part: str | int | None = None) -> GraspDecision:

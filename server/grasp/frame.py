@@ -24,10 +24,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from prehension.server.grasp.decision import GraspDecision, bounding_primitive
+from prehension.objects.bounds import bounding_object, bounding_primitive
+from prehension.server.grasp.decision import GraspDecision
 from prehension.server.ik import ArmIK, IKResult
-from prehension.server.sensors.proximity import bounding_object, sphere_query
-from prehension.server.kernels.primitives import primitive_spec, spheres_collide
+from prehension.server.sensors.proximity import spheres_collide
 from prehension.server.kernels.fk import forward_kinematics_one
 from prehension.kinematics.fk import sensor_spheres
 from prehension.kinematics.model import PREFIX, ActorModel
@@ -334,14 +334,7 @@ class FrameSearch:
         origin, back = np.ascontiguousarray(origin, dtype=np.float64), np.ascontiguousarray(back, dtype=np.float64)
 
         def colliding(ts: np.ndarray, solid=obj) -> np.ndarray:  # ts (k, s) -> (k, s) bool
-            spec = primitive_spec(solid)
-            if spec is not None:  # compiled, stops at the first touching sensor
-                return spheres_collide(*spec, origin, local, back, np.ascontiguousarray(ts, dtype=np.float64),
-                                       shape.radii)
-            pts = origin[:, None, None, :] + local[:, None, :, :] + ts[:, :, None, None] * back[:, None, None, :]
-            radii = np.broadcast_to(shape.radii, pts.shape[:-1]).reshape(-1)
-            d = sphere_query(solid, pts.reshape(-1, 3), radii)[0].reshape(ts.shape + (-1,))
-            return np.any(d < shape.radii, axis=-1)
+            return spheres_collide(solid, origin, local, back, ts, shape.radii)
 
         k = len(R)
         rows = np.arange(k)

@@ -60,6 +60,8 @@ log = logging.getLogger(__name__)
 
 #: Contact models accepted by :func:`grasp_quality`.
 MODELS: tuple[str, ...] = ("hard", "soft")
+#: Friction coefficient μ of the grasp quality: the one value the grasp pipeline, the
+#: scene and ``prehension grasp`` use.
 DEFAULT_MU = 0.5
 DEFAULT_EDGES = 8
 #: Contact patch radius (metres) of the default soft-finger torsional coefficient γ = r·μ.

@@ -3,10 +3,11 @@
 ``prehension.kinematics.fk.forward_kinematics`` walks the tree level by level in numpy, which
 is right for batches but costs ~0.3 ms of dispatch for one posture; a glove frame needs
 the new arm's frames once before the fingers are placed. This kernel computes the same
-frames (same formulas: Rodrigues ``I + sin θ K + (1 − cos θ) K²``, parent ∘ joint
-rotation ∘ axis rotation) joint by joint; results equal numpy's within 1e-12 (numpy's
-3×3 products go through BLAS, whose rounding may differ in the last bit). Tested in
-tests/server/kernels/test_fk.py.
+frames (parent ∘ joint rotation ∘ rotation about the axis, Rodrigues as
+``_blocks.axis_rotation``) joint by joint. Reference: ``forward_kinematics`` +
+``sensor_spheres`` + ``volume_poses`` (prehension.kinematics.fk), tolerance 1e-12 (the
+rounding of the Rodrigues form and of BLAS 3×3 products differ in the last bits;
+tests/server/kernels/test_fk.py).
 """
 
 from __future__ import annotations
@@ -20,41 +21,71 @@ from numba import njit
 
 from prehension.kinematics.fk import Frames
 from prehension.kinematics.model import ActorModel, ModelError
+from prehension.objects import make_object
+from prehension.server.kernels._blocks import axis_rotation, rotate_into
+
+
+class ActorTables(NamedTuple):
+    """One actor model as the kernels take it (built once per model by :func:`actor_tables`).
+
+    Joints (J,), parents first: ``parent`` (-1: the body frame), ``joint_rotation``
+    (J, 3, 3) rest rotation in the parent frame, ``axes`` (J, 3) unit axis, ``offsets``
+    (J, 3) metres in the parent frame, ``dof`` (DOF index or -1). Sensors (m,):
+    ``sensor_joint``, ``sensor_offset`` (m, 3), ``sensor_radius`` metres. Body volumes
+    (V,): ``vol_joint`` (-1: the body frame), ``vol_local`` (V, 4, 4) pose on it,
+    ``vol_centre`` (V, 3) bounding-sphere centre in the volume frame, ``vol_radius``."""
+
+    parent: np.ndarray
+    joint_rotation: np.ndarray
+    axes: np.ndarray
+    offsets: np.ndarray
+    dof: np.ndarray
+    sensor_joint: np.ndarray
+    sensor_offset: np.ndarray
+    sensor_radius: np.ndarray
+    vol_joint: np.ndarray
+    vol_local: np.ndarray
+    vol_centre: np.ndarray
+    vol_radius: np.ndarray
 
 
 @lru_cache(maxsize=64)
-def _tables(model: ActorModel):
-    a = model.joint_axis
-    K = np.zeros((len(a), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
+def actor_tables(model: ActorModel) -> ActorTables:
+    """:class:`ActorTables` of ``model`` (cached per model; read-only)."""
     parent = np.asarray(model.joint_parent, dtype=np.int64)
     if np.any(parent >= np.arange(len(parent))):
         raise ModelError("joint parents must precede their children")
-    return (parent, np.ascontiguousarray(model.joint_rotation, dtype=np.float64), K, K @ K,
-            np.ascontiguousarray(model.joint_offset, dtype=np.float64), np.asarray(model.joint_dof, dtype=np.int64))
+    vol_joint = np.array([v.joint for v in model.volumes], dtype=np.int64)
+    vol_local = np.array([v.local_pose for v in model.volumes], dtype=np.float64).reshape(-1, 4, 4)
+    shapes = [make_object(v.shape, v.params) for v in model.volumes]  # at the identity pose
+    vol_centre = np.array([o.center for o in shapes], dtype=np.float64).reshape(-1, 3)
+    vol_radius = np.array([o.bounding_radius for o in shapes], dtype=np.float64)
+    return ActorTables(parent, np.ascontiguousarray(model.joint_rotation, dtype=np.float64),
+                       np.ascontiguousarray(model.joint_axis, dtype=np.float64),
+                       np.ascontiguousarray(model.joint_offset, dtype=np.float64),
+                       np.asarray(model.joint_dof, dtype=np.int64),
+                       np.asarray(model.sensor_joint, dtype=np.int64),
+                       np.ascontiguousarray(model.sensor_offset, dtype=np.float64),
+                       np.ascontiguousarray(model.sensor_radius, dtype=np.float64),
+                       vol_joint, vol_local, vol_centre, vol_radius)
 
 
 @njit(cache=True)
-def _frames(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, base_p):
+def _frames(t, q_rad, base_R, base_p):
+    """World rotations (J, 3, 3) and positions (J, 3) of every joint of ``t``
+    (:class:`ActorTables`) for the posture q_rad (n,) radians, body frame at base_R,
+    base_p: parent ∘ rest rotation ∘ rotation about the joint axis."""
+    parent, joint_rotation, axes, offsets, dof = t.parent, t.joint_rotation, t.axes, t.offsets, t.dof
     J = parent.shape[0]
     rot = np.empty((J, 3, 3))
     pos = np.empty((J, 3))
-    A = np.empty((3, 3))
     L = np.empty((3, 3))
     for j in range(J):
         p = parent[j]
         PR = base_R if p < 0 else rot[p]
         PP = base_p if p < 0 else pos[p]
-        t = q_rad[dof[j]] if dof[j] >= 0 else 0.0
-        s, c1 = np.sin(t), 1.0 - np.cos(t)
-        for r in range(3):
-            for k in range(3):
-                A[r, k] = ((1.0 if r == k else 0.0) + s * skew[j, r, k]) + c1 * skew2[j, r, k]
-        for r in range(3):
-            for k in range(3):
-                L[r, k] = joint_rotation[j, r, 0] * A[0, k] + joint_rotation[j, r, 1] * A[1, k] \
-                    + joint_rotation[j, r, 2] * A[2, k]
+        th = q_rad[dof[j]] if dof[j] >= 0 else 0.0
+        rotate_into(joint_rotation[j], axis_rotation(axes[j, 0], axes[j, 1], axes[j, 2], th), L)
         for r in range(3):
             for k in range(3):
                 rot[j, r, k] = PR[r, 0] * L[0, k] + PR[r, 1] * L[1, k] + PR[r, 2] * L[2, k]
@@ -62,24 +93,14 @@ def _frames(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, ba
     return rot, pos
 
 
-@lru_cache(maxsize=64)
-def _state_tables(model: ActorModel):
-    """Sensor and body-volume carriers of a model, for :func:`actor_state`."""
-    from prehension.objects import make_object
-
-    vol_joint = np.array([v.joint for v in model.volumes], dtype=np.int64)
-    vol_local = np.ascontiguousarray(np.array([v.local_pose for v in model.volumes], dtype=np.float64).reshape(-1, 4, 4))
-    shapes = [make_object(v.shape, v.params) for v in model.volumes]  # at the identity pose
-    vol_centre = np.array([o.center for o in shapes], dtype=np.float64).reshape(-1, 3)
-    vol_radius = np.array([o.bounding_radius for o in shapes], dtype=np.float64)
-    return (np.asarray(model.sensor_joint, dtype=np.int64), np.ascontiguousarray(model.sensor_offset, dtype=np.float64),
-            np.ascontiguousarray(model.sensor_radius, dtype=np.float64), vol_joint, vol_local, vol_centre, vol_radius)
-
-
 @njit(cache=True)
-def _state(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, base_p,
-           sensor_joint, sensor_offset, sensor_radius, vol_joint, vol_local, vol_centre, vol_radius):
-    rot, pos = _frames(parent, joint_rotation, skew, skew2, offsets, dof, q_rad, base_R, base_p)
+def state(t, q_rad, base_R, base_p):
+    """One posture q_rad (n,) radians of the actor ``t`` (:class:`ActorTables`) with its
+    body frame at base_R (3, 3), base_p (3,) world: (joint rotations, joint positions,
+    sensor spheres (m, 4), volume poses (V, 4, 4), volume spheres (V, 4), bound (4,))."""
+    sensor_joint, sensor_offset, sensor_radius = t.sensor_joint, t.sensor_offset, t.sensor_radius
+    vol_joint, vol_local, vol_centre, vol_radius = t.vol_joint, t.vol_local, t.vol_centre, t.vol_radius
+    rot, pos = _frames(t, q_rad, base_R, base_p)
     m = sensor_joint.shape[0]
     spheres = np.empty((m, 4))
     for i in range(m):
@@ -148,15 +169,9 @@ def actor_state(model: ActorModel, q_deg: np.ndarray, base: np.ndarray) -> Actor
     if q.shape != (model.n_dofs,) or not math.isfinite(q.sum()):  # a NaN or Inf makes the sum non-finite
         raise ModelError(f"posture must be {model.n_dofs} finite values, got shape {q.shape}")
     B = np.asarray(base, dtype=np.float64)
-    joints, sensors = _all_tables(model)
-    rot, pos, spheres, vols, vsph, bound = _state(*joints, np.radians(q), np.ascontiguousarray(B[:3, :3]),
-                                                  np.ascontiguousarray(B[:3, 3]), *sensors)
+    rot, pos, spheres, vols, vsph, bound = state(actor_tables(model), np.radians(q), np.ascontiguousarray(B[:3, :3]),
+                                                 np.ascontiguousarray(B[:3, 3]))
     return ActorState(Frames(rot, pos), spheres, vols, vsph, bound)
-
-
-@lru_cache(maxsize=64)
-def _all_tables(model: ActorModel):
-    return _tables(model), _state_tables(model)
 
 
 def forward_kinematics_one(model: ActorModel, q_deg: np.ndarray, base: np.ndarray | None = None) -> Frames:
@@ -167,5 +182,6 @@ def forward_kinematics_one(model: ActorModel, q_deg: np.ndarray, base: np.ndarra
     if q.shape != (model.n_dofs,) or not np.all(np.isfinite(q)):
         raise ModelError(f"posture must be {model.n_dofs} finite values, got shape {q.shape}")
     B = np.eye(4) if base is None else np.asarray(base, dtype=np.float64)
-    rot, pos = _frames(*_tables(model), np.radians(q), np.ascontiguousarray(B[:3, :3]), np.ascontiguousarray(B[:3, 3]))
+    rot, pos = _frames(actor_tables(model), np.radians(q), np.ascontiguousarray(B[:3, :3]),
+                       np.ascontiguousarray(B[:3, 3]))
     return Frames(rot, pos)

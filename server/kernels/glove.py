@@ -1,7 +1,7 @@
 """Compiled glove mapping: one glove frame's 16 values to a body-frame hand-center
 target and a posture goal (the arithmetic of
 :class:`prehension.server.live.mapping.GloveMapping`, its reference; equal within 1e-12,
-tests/server/live/test_mapping.py).
+tests/server/kernels/test_glove.py).
 
 Z-Y-X palm rotation as :func:`prehension.kinematics.spatial.rpy_to_matrix`; glove value
 0–90° maps linearly onto each flexion DOF's range; fl3 follows fl2 by ``ratio``; then
@@ -10,15 +10,39 @@ the model's couplings and DOF limits (``ActorModel.apply_couplings`` and ``clamp
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 
+class GloveTables(NamedTuple):
+    """One mapping for one model's hand (``GloveMapping.kernel_tables``): ``dofs`` (5, 3)
+    int64 the fl1–fl3 DOF of each finger (glove order); ``ends`` (5, 3) their flexed
+    ends (degrees); ``ratio`` fl3 per fl2; the couplings ``cpl_dst``, ``cpl_src`` (c,)
+    int64 and ``cpl_ratio`` (c,); DOF limits ``lo``, ``hi`` (n,) degrees; the palm
+    ``offset`` (4, 4) and whether it is the ``identity``."""
+
+    dofs: np.ndarray
+    ends: np.ndarray
+    ratio: float
+    cpl_dst: np.ndarray
+    cpl_src: np.ndarray
+    cpl_ratio: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    offset: np.ndarray
+    identity: bool
+
+
 @njit(cache=True)
-def glove_goal(values, q, dofs, ends, ratio, cpl_dst, cpl_src, cpl_ratio, lo, hi, offset, identity, fingers):
-    """The body-frame hand-center target, posture goal, openness and "all finite" of
-    one glove frame (GloveMapping.body_goal): the arithmetic of _target and _flexion,
-    ActorModel.apply_couplings and clamp, compiled."""
+def glove_goal(values, q, t, fingers):
+    """The body-frame hand-center target (4, 4), posture goal (n,) degrees, openness
+    and "all finite" of one glove frame's 16 ``values`` from posture ``q`` (n,) degrees
+    through ``t`` (:class:`GloveTables`) (GloveMapping.body_goal): the arithmetic of
+    _target and _flexion, ActorModel.apply_couplings and clamp, compiled."""
+    dofs, ends, ratio, cpl_dst, cpl_src, cpl_ratio = t.dofs, t.ends, t.ratio, t.cpl_dst, t.cpl_src, t.cpl_ratio
+    lo, hi, offset, identity = t.lo, t.hi, t.offset, t.identity
     total = 0.0
     for i in range(16):
         total += values[i]

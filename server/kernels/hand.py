@@ -1,35 +1,50 @@
-"""Compiled forward kinematics of a hand's sensors (see prehension.server.kernels.ik for why numba).
+"""Compiled forward kinematics of a hand's sensors and sensor-pair gaps (closing loop).
 
 The closing loop evaluates the hand at 8 trial postures per step, dozens of steps per
 grasp; in numpy each evaluation cost ~0.4 ms of dispatch for ~40 joints, compiled it
-costs microseconds.
+costs microseconds. Reference: :func:`sensor_centres` equals the whole-actor numpy FK
+(``prehension.kinematics.fk.forward_kinematics`` + ``sensor_spheres``) within 1e-12 m;
+:func:`pair_gaps` equals the numpy all-pairs distance within 1e-12 m
+(tests/server/kernels/test_hand.py).
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
+
+from prehension.server.kernels._blocks import axis_rotation, rotate_into
+
+
+class HandTables(NamedTuple):
+    """One hand's subtree relative to its wrist, as the kernels take it (built by
+    ``prehension.server.sensors.hand.hand_kinematics``): ``wrist`` the model joint of
+    the wrist; per subtree joint (h,) ``parent`` (index into the subtree, -1 for the
+    wrist), ``offsets`` and ``axes`` (h, 3), ``dof`` (model DOF index or -1); per hand
+    sensor (m,) ``sensor_joint`` (subtree index or -1), ``sensor_offset`` (m, 3) metres,
+    ``sensor_radius`` (m,) metres. Integer arrays int64, the rest float64."""
+
+    wrist: int
+    parent: np.ndarray
+    offsets: np.ndarray
+    axes: np.ndarray
+    dof: np.ndarray
+    sensor_joint: np.ndarray
+    sensor_offset: np.ndarray
+    sensor_radius: np.ndarray
 
 
 @njit(cache=True)
 def place_joint(j, PR, PP, offsets, axes, has_dof, t, R, P):
     """World frame of subtree joint ``j`` (into R[j], P[j]) from its parent's rotation
     PR (3, 3) and position PP (3,): offset in the parent frame, then the rotation by
-    ``t`` radians about its axis (Rodrigues) when ``has_dof``."""
+    ``t`` radians about its axis when ``has_dof``."""
     for r in range(3):
         P[j, r] = PP[r] + PR[r, 0] * offsets[j, 0] + PR[r, 1] * offsets[j, 1] + PR[r, 2] * offsets[j, 2]
     if has_dof:
-        x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
-        c, s = np.cos(t), np.sin(t)
-        C = 1.0 - c
-        L00, L01, L02 = c + x * x * C, x * y * C - z * s, x * z * C + y * s
-        L10, L11, L12 = y * x * C + z * s, c + y * y * C, y * z * C - x * s
-        L20, L21, L22 = z * x * C - y * s, z * y * C + x * s, c + z * z * C
-        for r in range(3):
-            a0, a1, a2 = PR[r, 0], PR[r, 1], PR[r, 2]
-            R[j, r, 0] = a0 * L00 + a1 * L10 + a2 * L20
-            R[j, r, 1] = a0 * L01 + a1 * L11 + a2 * L21
-            R[j, r, 2] = a0 * L02 + a1 * L12 + a2 * L22
+        rotate_into(PR, axis_rotation(axes[j, 0], axes[j, 1], axes[j, 2], t), R[j])
     else:
         for r in range(3):
             for k in range(3):
@@ -45,13 +60,11 @@ def place_sensor(i, SR, SP, sensor_offset, out, row):
 
 
 @njit(cache=True)
-def sensor_centres(parent, offsets, axes, dof, q_rad, wrist_R, wrist_p, sensor_joint, sensor_offset):
-    """(B, m, 3) world sensor centres.
-
-    parent (h,) index into the subtree or -1 for the wrist; offsets, axes (h, 3);
-    dof (h,) DOF index or -1; q_rad (B, n); wrist pose; sensor_joint (m,) subtree index
-    or -1; sensor_offset (m, 3).
-    """
+def sensor_centres(hand, q_rad, wrist_R, wrist_p):
+    """(B, m, 3) world sensor centres of ``hand`` (:class:`HandTables`) for postures
+    q_rad (B, n) radians, the wrist at rotation wrist_R (3, 3), position wrist_p (3,)."""
+    parent, offsets, axes, dof = hand.parent, hand.offsets, hand.axes, hand.dof
+    sensor_joint, sensor_offset = hand.sensor_joint, hand.sensor_offset
     B = q_rad.shape[0]
     h = parent.shape[0]
     m = sensor_joint.shape[0]

@@ -5,6 +5,8 @@ in numpy each of the ~40 small array operations per iteration costs a microsecon
 more of interpreter and dispatch overhead, which puts a cold solve at ~10 ms. With
 numba the same arithmetic runs in microseconds, and the batch mode is the same
 kernel looped over targets, so a batch result equals the one-by-one result exactly.
+Reference: none kept in numpy (the solver is defined by this kernel); the tests check
+its answers by the whole-actor numpy FK (tests/server/kernels/test_ik.py).
 Compiled functions are cached on disk (``cache=True``): the first use on a machine
 compiles for a few seconds, later processes load the cache.
 
@@ -13,8 +15,12 @@ All arrays are float64; angles radians; lengths metres.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
+
+from prehension.server.kernels._blocks import axis_rotation, rotate_into
 
 N = 11
 
@@ -22,25 +28,52 @@ N = 11
 CONVERGED, STALLED, ITERATION_LIMIT = 0, 1, 2
 
 
-@njit(cache=True, fastmath=False)
+class ArmTables(NamedTuple):
+    """One side's 11-DOF arm (``prehension.server.ik.ArmChain``): ``dofs`` (11,) int64
+    indices into the actor's DOF vector; ``offsets``, ``axes`` (11, 3) per joint in the
+    previous joint's frame (metres, unit); the hand center's ``tool_offset`` (3,) and
+    ``tool_rotation`` (3, 3) in the last joint's frame; ``lower``, ``upper``,
+    ``natural`` (11,) radians."""
+
+    dofs: np.ndarray
+    offsets: np.ndarray
+    axes: np.ndarray
+    tool_offset: np.ndarray
+    tool_rotation: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    natural: np.ndarray
+
+
+class IKParams(NamedTuple):
+    """How to solve: ``weight`` metres per radian of orientation error (0: position
+    only); ``max_iterations`` per try; ``null_gain`` per iteration toward the natural
+    posture; ``damping`` the DLS lambda (metres); ``max_step`` radians per iteration;
+    ``pos_tol`` (m), ``ori_tol`` (rad) where an iteration stops; ``ok_pos``, ``ok_ori``
+    the success thresholds (a restart is tried while a result misses them)."""
+
+    weight: float
+    max_iterations: int
+    null_gain: float
+    damping: float
+    max_step: float
+    pos_tol: float
+    ori_tol: float
+    ok_pos: float
+    ok_ori: float
+
+
+@njit(cache=True)
 def _fk(offsets, axes, tool_off, tool_rot, theta, Rw, pw, Rend, pend):
+    """Chain FK for theta (11,) radians: joint rotations Rw (11, 3, 3) and positions
+    pw (11, 3) in the body frame, the hand center's Rend (3, 3), pend (3,); in place."""
     R = np.eye(3)
     p = np.zeros(3)
     tmp = np.empty((3, 3))
     for i in range(N):
         for r in range(3):
             p[r] += R[r, 0] * offsets[i, 0] + R[r, 1] * offsets[i, 1] + R[r, 2] * offsets[i, 2]
-        x, y, z = axes[i, 0], axes[i, 1], axes[i, 2]
-        c, s = np.cos(theta[i]), np.sin(theta[i])
-        C = 1.0 - c
-        L00, L01, L02 = c + x * x * C, x * y * C - z * s, x * z * C + y * s
-        L10, L11, L12 = y * x * C + z * s, c + y * y * C, y * z * C - x * s
-        L20, L21, L22 = z * x * C - y * s, z * y * C + x * s, c + z * z * C
-        for r in range(3):
-            a0, a1, a2 = R[r, 0], R[r, 1], R[r, 2]
-            tmp[r, 0] = a0 * L00 + a1 * L10 + a2 * L20
-            tmp[r, 1] = a0 * L01 + a1 * L11 + a2 * L21
-            tmp[r, 2] = a0 * L02 + a1 * L12 + a2 * L22
+        rotate_into(R, axis_rotation(axes[i, 0], axes[i, 1], axes[i, 2], theta[i]), tmp)
         R[:, :] = tmp
         Rw[i, :, :] = R
         pw[i, :] = p
@@ -130,14 +163,18 @@ def _dls(J, e, z, mask, damping2, dq):
 
 
 @njit(cache=True)
-def solve_one(offsets, axes, tool_off, tool_rot, lower, upper, natural, T, theta0,
-              weight, max_iterations, null_gain, damping, max_step, pos_tol, ori_tol):
-    """Iterate DLS from theta0 (11,) toward target T (4, 4).
+def solve_one(arm, prm, T, theta0):
+    """Iterate DLS on ``arm`` (:class:`ArmTables`) from theta0 (11,) radians toward the
+    body-frame target T (4, 4), as ``prm`` (:class:`IKParams`) says.
 
     Returns (theta, position error m, orientation error rad, iterations, reason code).
     Stops when within tolerance, when the weighted error has not improved by 0.1 % for
     8 iterations (stalled), or after max_iterations.
     """
+    offsets, axes, tool_off, tool_rot = arm.offsets, arm.axes, arm.tool_offset, arm.tool_rotation
+    lower, upper, natural = arm.lower, arm.upper, arm.natural
+    max_iterations, null_gain, damping, max_step = prm.max_iterations, prm.null_gain, prm.damping, prm.max_step
+    pos_tol, ori_tol = prm.pos_tol, prm.ori_tol
     theta = theta0.copy()
     Rw = np.empty((N, 3, 3))
     pw = np.empty((N, 3))
@@ -150,7 +187,7 @@ def solve_one(offsets, axes, tool_off, tool_rot, lower, upper, natural, T, theta
     dq = np.empty(N)
     mask = np.ones(N, dtype=np.bool_)
     Rt = np.ascontiguousarray(T[:3, :3])
-    w = weight
+    w = prm.weight
     best = np.inf
     since_best = 0
     pn = 0.0
@@ -210,18 +247,14 @@ def solve_one(offsets, axes, tool_off, tool_rot, lower, upper, natural, T, theta
 
 
 @njit(cache=True)
-def solve_with_restarts(offsets, axes, tool_off, tool_rot, lower, upper, natural, T, theta0, starts,
-                        weight, max_iterations, null_gain, damping, max_step, pos_tol, ori_tol,
-                        ok_pos, ok_ori):
+def solve_with_restarts(arm, prm, T, theta0, starts):
     """solve_one from theta0, then from each row of ``starts`` (S, 11) until the result
-    is within (ok_pos, ok_ori); returns the best try and the iterations of all tries."""
-    best_theta, best_pn, best_on, total, best_reason = solve_one(
-        offsets, axes, tool_off, tool_rot, lower, upper, natural, T, theta0, weight, max_iterations,
-        null_gain, damping, max_step, pos_tol, ori_tol)
+    is within (prm.ok_pos, prm.ok_ori); returns the best try and the iterations of all tries."""
+    weight = prm.weight
+    best_theta, best_pn, best_on, total, best_reason = solve_one(arm, prm, T, theta0)
     s = 0
-    while not (best_pn <= ok_pos and (best_on <= ok_ori or weight == 0.0)) and s < starts.shape[0]:
-        th, pn, on, it, r = solve_one(offsets, axes, tool_off, tool_rot, lower, upper, natural, T, starts[s],
-                                      weight, max_iterations, null_gain, damping, max_step, pos_tol, ori_tol)
+    while not (best_pn <= prm.ok_pos and (best_on <= prm.ok_ori or weight == 0.0)) and s < starts.shape[0]:
+        th, pn, on, it, r = solve_one(arm, prm, T, starts[s])
         total += it
         if pn + weight * on < best_pn + weight * best_on:
             best_theta, best_pn, best_on, best_reason = th, pn, on, r
@@ -230,11 +263,12 @@ def solve_with_restarts(offsets, axes, tool_off, tool_rot, lower, upper, natural
 
 
 @njit(cache=True)
-def solve_batch(offsets, axes, tool_off, tool_rot, lower, upper, natural, T, theta0, starts,
-                weight, max_iterations, null_gain, damping, max_step, pos_tol, ori_tol, ok_pos, ok_ori):
-    """solve_with_restarts over a batch: T (B, 4, 4), theta0 (B, 11).
+def solve_batch(arm, prm, T, theta0, starts):
+    """solve_with_restarts over a batch: T (B, 4, 4), theta0 (B, 11) radians, starts
+    (S, 11) radians (S may be 0: no restarts).
 
-    Also returns the reached hand-center poses (B, 4, 4)."""
+    Returns theta (B, 11) radians, position errors (B,) m, orientation errors (B,)
+    rad, iterations (B,), reason codes (B,) and the reached hand-center poses (B, 4, 4)."""
     B = T.shape[0]
     theta = np.empty((B, N))
     pos_err = np.empty(B)
@@ -247,12 +281,10 @@ def solve_batch(offsets, axes, tool_off, tool_rot, lower, upper, natural, T, the
     Re = np.empty((3, 3))
     pe = np.empty(3)
     for b in range(B):
-        th, pn, on, it, r = solve_with_restarts(offsets, axes, tool_off, tool_rot, lower, upper, natural,
-                                                T[b], theta0[b], starts, weight, max_iterations, null_gain,
-                                                damping, max_step, pos_tol, ori_tol, ok_pos, ok_ori)
+        th, pn, on, it, r = solve_with_restarts(arm, prm, T[b], theta0[b], starts)
         theta[b] = th
         pos_err[b], ori_err[b], iterations[b], reason[b] = pn, on, it, r
-        _fk(offsets, axes, tool_off, tool_rot, th, Rw, pw, Re, pe)
+        _fk(arm.offsets, arm.axes, arm.tool_offset, arm.tool_rotation, th, Rw, pw, Re, pe)
         reached[b, :3, :3] = Re
         reached[b, :3, 3] = pe
         reached[b, 3, 3] = 1.0

@@ -1,38 +1,120 @@
-"""Compiled finger blocking of a live (glove-driven) hand, for primitive obstacles.
+"""Compiled live (glove-driven) hand: one glove frame end to end, for primitive obstacles.
 
-``prehension.server.live.fingers.blocked_fingers`` moves each finger toward the glove's flexion only
-as far as its sensors stay out of everything: 9 fractions of the move, then 9 between
-the last free and the first blocked one. In numpy that costs ~0.1–0.25 ms a frame
-(dispatch over a few hundred points); this kernel does the same search per finger with
-only that finger's joint chain recomputed per trial, stopping at the first blocked
-fraction, in ~10 µs. Same formulas as ``hand_kernel.sensor_centres`` (Rodrigues per
-joint), ``primitive_kernel.query`` (world → local, then the shape's local distance) and
-the numpy sphere–sphere gap, in the same order, so the postures equal the numpy path's
-exactly (tests/server/live/test_fingers.py checks against the finger-by-finger
-reference). Obstacles that are not primitives (meshes, composites) keep the numpy path.
+Reference: ``prehension.server.live.fingers.blocked_fingers`` and ``touching`` (numpy),
+which move each finger toward the glove's flexion only as far as its sensors stay out
+of everything: 9 fractions of the move, then 9 between the last free and the first
+blocked one. In numpy that costs ~0.1–0.25 ms a frame (dispatch over a few hundred
+points); :func:`block_groups` does the same search per finger with only that finger's
+joint chain recomputed per trial, stopping at the first blocked fraction, in ~10 µs.
+Same blocks as ``kernels.hand.sensor_centres`` (``place_joint``), ``kernels.primitives.query``
+(``_blocks.to_local`` then the shape's local distance) and the numpy sphere–sphere gap,
+in the same order, so the postures equal the numpy path's exactly (tolerance 0:
+tests/server/kernels/test_live.py). Obstacles that are not primitives (meshes,
+composites) keep the numpy path.
+
+The kernels take NamedTuples (numba types them field by field), so two arrays of the
+same shape cannot be swapped silently: :class:`LiveTables` (one actor's hand,
+constant), :class:`WorldArrays` (what is around, per frame), :class:`SearchParams`;
+the Python entry points take them as :func:`plain` tuples (see there why).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from prehension.server.kernels import fk as fk_kernel
-
 from prehension.server.kernels import ik as ik_kernel
-from prehension.server.kernels.glove import glove_goal
-from prehension.server.kernels.hand import place_joint, place_sensor
+from prehension.server.kernels._blocks import sphere_gap, to_local
+from prehension.server.kernels.fk import ActorTables
+from prehension.server.kernels.glove import GloveTables, glove_goal
+from prehension.server.kernels.hand import HandTables, place_joint, place_sensor
+from prehension.server.kernels.ik import ArmTables, IKParams
 from prehension.server.kernels.primitives import _local
 
 DEG = np.pi / 180.0
 
 
+class GroupTables(NamedTuple):
+    """The finger groups (thumb, index … pinky, palm) as CSR lists, all int64: per group
+    g, ``dofs[dofs_ptr[g]:dofs_ptr[g + 1]]`` its DOF indices, ``own[...]`` its sensors
+    (indices into the hand's sensors) and ``chain[...]`` the subtree joints carrying
+    them (ascending: parents first)."""
+
+    dofs: np.ndarray
+    dofs_ptr: np.ndarray
+    own: np.ndarray
+    own_ptr: np.ndarray
+    chain: np.ndarray
+    chain_ptr: np.ndarray
+
+
+class WorldArrays(NamedTuple):
+    """What a hand could touch (server/live/world.py's pack) and this call's use masks:
+    K object rows ``obj_kinds`` (K,) int64 (-1: not a primitive), ``obj_params`` (K, 4),
+    ``obj_poses`` (K, 4, 4), ``obj_bounds`` (K, 4) bounding spheres, ``obj_use`` (K,)
+    bool; A actors' ``act_bounds`` (A, 4); their V volumes ``vol_use`` (A, V) bool,
+    ``vol_kinds`` (A, V), ``vol_params`` (A, V, 4), ``vol_poses`` (A, V, 4, 4),
+    ``vol_bounds`` (A, V, 4); their m sensors ``spheres`` (A, m, 4), ``sph_use`` (A, m)
+    bool. World frame, metres."""
+
+    obj_kinds: np.ndarray
+    obj_params: np.ndarray
+    obj_poses: np.ndarray
+    obj_bounds: np.ndarray
+    obj_use: np.ndarray
+    act_bounds: np.ndarray
+    vol_use: np.ndarray
+    vol_kinds: np.ndarray
+    vol_params: np.ndarray
+    vol_poses: np.ndarray
+    vol_bounds: np.ndarray
+    spheres: np.ndarray
+    sph_use: np.ndarray
+
+
+class SearchParams(NamedTuple):
+    """``reach_cap``, ``margin`` (metres) of :func:`gather_near`; ``tol`` (metres) how
+    far a blocked sensor may end inside; ``fractions`` (f,) of the move tried;
+    ``touch_distance`` (metres) the gap at which a sensor touches."""
+
+    reach_cap: float
+    margin: float
+    tol: float
+    fractions: np.ndarray
+    touch_distance: float
+
+
+class LiveTables(NamedTuple):
+    """One actor's hand, constant from frame to frame (built once per actor and side by
+    ``prehension.server.live.fingers.live_tables``): the ``arm`` and ``ik`` of its IK
+    (``ArmIK.chain``, ``ArmIK.params``), the ``actor`` (``fk.actor_tables``), its base
+    rotation ``base_R`` (3, 3) and position ``base_p`` (3,), the ``hand_center`` joint,
+    the ``hand`` (``sensors.hand.hand_kinematics(...).tables``), the finger ``groups``,
+    the side's sensors ``side_sensors`` (the hand's own extent) and contact sensors
+    ``touch_sensors`` (int64 indices into the actor's sensors)."""
+
+    arm: ArmTables
+    ik: IKParams
+    actor: ActorTables
+    base_R: np.ndarray
+    base_p: np.ndarray
+    hand_center: int
+    hand: HandTables
+    groups: GroupTables
+    side_sensors: np.ndarray
+    touch_sensors: np.ndarray
+
+
 @njit(cache=True)
-def _group_centres(parent, offsets, axes, dof, sensor_joint, sensor_offset, wrist_R, wrist_p,
-                   q_deg, chain, own, R, P, out):
-    """Centres (len(own), 3) of the sensors ``own`` for posture ``q_deg`` (n,) degrees,
-    computing only the subtree joints in ``chain`` (ascending: parents first), with
-    ``hand_kernel``'s joint and sensor placement."""
+def _group_centres(hand, wrist_R, wrist_p, q_deg, chain, own, R, P, out):
+    """Centres (len(own), 3) of the sensors ``own`` of ``hand`` (HandTables) for posture
+    ``q_deg`` (n,) degrees, computing only the subtree joints in ``chain`` (ascending:
+    parents first), with ``hand_kernel``'s joint and sensor placement."""
+    parent, offsets, axes, dof = hand.parent, hand.offsets, hand.axes, hand.dof
+    sensor_joint, sensor_offset = hand.sensor_joint, hand.sensor_offset
     for c in range(chain.shape[0]):
         j = chain[c]
         pj = parent[j]
@@ -54,10 +136,7 @@ def _group_centres(parent, offsets, axes, dof, sensor_joint, sensor_offset, wris
 def _primitive_distance(kind, prm, pose, wx, wy, wz, res):
     """Signed distance of the world point (wx, wy, wz) to a primitive at ``pose``, as
     ``primitive_kernel.query`` computes it (world → local, then the local query)."""
-    px, py, pz = wx - pose[0, 3], wy - pose[1, 3], wz - pose[2, 3]
-    x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
-    y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
-    z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
+    x, y, z = to_local(pose, wx, wy, wz)
     _local(kind, prm, x, y, z, res)
     return res[0]
 
@@ -73,18 +152,18 @@ def _clear(centres, radius, own, kinds, params, poses, spheres, tol, res):
             if not _primitive_distance(kinds[k], params[k], poses[k], wx, wy, wz, res) - r_i >= -tol:
                 return False
         for k in range(spheres.shape[0]):
-            dx, dy, dz = wx - spheres[k, 0], wy - spheres[k, 1], wz - spheres[k, 2]
-            if not np.sqrt(dx * dx + dy * dy + dz * dz) - r_i - spheres[k, 3] >= -tol:
+            if not sphere_gap(wx, wy, wz, r_i, spheres[k]) >= -tol:
                 return False
     return True
 
 
 @njit(cache=True)
-def block_groups(parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor_radius, wrist_R, wrist_p,
-                 q0, q_goal, g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr,
-                 kinds, params, poses, spheres, tol, fractions):
-    """Move each group (a finger, the thumb, the palm) from ``q0`` toward ``q_goal``
-    (n,) degrees as far as it stays free. Returns (q (n,), fractions (G,)): 1 = the
+def block_groups(hand, wrist_R, wrist_p, q0, q_goal, groups, kinds, params, poses, spheres, tol, fractions):
+    """Move each group (``groups``: GroupTables; a finger, the thumb, the palm) of
+    ``hand`` (HandTables, the wrist at wrist_R (3, 3), wrist_p (3,)) from ``q0`` toward
+    ``q_goal`` (n,) degrees as far as its sensors keep ``tol`` (metres) out of the
+    primitives (kinds (k,), params (k, 4), poses (k, 4, 4)) and ``spheres`` (s, 4).
+    Returns (q (n,), fractions (G,)): 1 = the
     whole move (q takes q_goal's values exactly), 0 = none (already inside at the
     start, or nothing to move: every DOF within np.allclose of its goal). Groups are
     CSR lists: DOF indices, own sensor indices (into the hand's sensors) and the
@@ -93,6 +172,9 @@ def block_groups(parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor
     The search is the numpy path's: the first blocked one of ``fractions``, then
     ``fractions`` again between the last free and the first blocked one, keeping the
     last free; a sub-search with nothing free keeps the lower bound."""
+    g_dofs, g_dofs_ptr, g_own, g_own_ptr = groups.dofs, groups.dofs_ptr, groups.own, groups.own_ptr
+    g_chain, g_chain_ptr = groups.chain, groups.chain_ptr
+    sensor_radius = hand.sensor_radius
     G = g_dofs_ptr.shape[0] - 1
     best = np.zeros(G)
     q = q0.copy()
@@ -101,7 +183,7 @@ def block_groups(parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor
         for d in g_dofs[g_dofs_ptr[g]:g_dofs_ptr[g + 1]]:
             if not abs(q0[d] - q_goal[d]) <= 1e-8 + 1e-5 * abs(q_goal[d]):  # np.allclose, per DOF
                 moving[g] = True
-    h = parent.shape[0]
+    h = hand.parent.shape[0]
     R = np.empty((h, 3, 3))
     P = np.empty((h, 3))
     trial = q0.copy()
@@ -119,8 +201,7 @@ def block_groups(parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor
             f = fractions[k]
             for d in dofs:
                 trial[d] = q0[d] + f * (q_goal[d] - q0[d])
-            _group_centres(parent, offsets, axes, dof, sensor_joint, sensor_offset, wrist_R, wrist_p,
-                           trial, chain, own, R, P, centres)
+            _group_centres(hand, wrist_R, wrist_p, trial, chain, own, R, P, centres)
             if not _clear(centres, sensor_radius, own, kinds, params, poses, spheres, tol, res):
                 first_blocked = k
                 break
@@ -133,8 +214,7 @@ def block_groups(parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor
                 f = lo + (hi - lo) * fractions[k]
                 for d in dofs:
                     trial[d] = q0[d] + f * (q_goal[d] - q0[d])
-                _group_centres(parent, offsets, axes, dof, sensor_joint, sensor_offset, wrist_R, wrist_p,
-                               trial, chain, own, R, P, centres)
+                _group_centres(hand, wrist_R, wrist_p, trial, chain, own, R, P, centres)
                 if _clear(centres, sensor_radius, own, kinds, params, poses, spheres, tol, res):
                     chosen = f
             best[g] = chosen
@@ -160,8 +240,7 @@ def sensor_gaps(centres, radii, kinds, params, poses, spheres):
         for k in range(kinds.shape[0]):
             g = min(g, _primitive_distance(kinds[k], params[k], poses[k], wx, wy, wz, res) - radii[i])
         for k in range(spheres.shape[0]):
-            dx, dy, dz = wx - spheres[k, 0], wy - spheres[k, 1], wz - spheres[k, 2]
-            g = min(g, np.sqrt(dx * dx + dy * dy + dz * dz) - radii[i] - spheres[k, 3])
+            g = min(g, sphere_gap(wx, wy, wz, radii[i], spheres[k]))
         out[i] = g
     return out
 
@@ -177,9 +256,8 @@ def _gap(hc, x, y, z):
 
 
 @njit(cache=True)
-def gather_near(hc, own, reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use,
-                act_bounds, vol_use, vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use):
-    """What hands with centres ``hc`` (H, 3) could touch (server/live/world.py's pack).
+def _gather_near(hc, own, reach_cap, margin, world):
+    """What hands with centres ``hc`` (H, 3) could touch of ``world`` (WorldArrays).
 
     The reach is the hands' own extent now (``own`` (k, 4) their sensor spheres: the
     farthest sensor surface from its nearest hand centre) plus ``margin``, at most
@@ -190,6 +268,10 @@ def gather_near(hc, own, reach_cap, margin, obj_kinds, obj_params, obj_poses, ob
     Returns (kinds, params, poses) of the kept obstacles (objects first, then each
     actor's volumes), their sources (k, 2) (-1, object row) or (actor, volume), the kept
     sphere sensors (s, 4) and their sources (s, 2) (actor, sensor)."""
+    obj_kinds, obj_params, obj_poses, obj_bounds, obj_use = (world.obj_kinds, world.obj_params, world.obj_poses,
+                                                             world.obj_bounds, world.obj_use)
+    act_bounds, vol_use, vol_kinds, vol_params = world.act_bounds, world.vol_use, world.vol_kinds, world.vol_params
+    vol_poses, vol_bounds, spheres, sph_use = world.vol_poses, world.vol_bounds, world.spheres, world.sph_use
     extent = 0.0
     for i in range(own.shape[0]):
         extent = max(extent, _gap(hc, own[i, 0], own[i, 1], own[i, 2]) + own[i, 3])
@@ -238,67 +320,55 @@ def gather_near(hc, own, reach_cap, margin, obj_kinds, obj_params, obj_poses, ob
 
 
 @njit(cache=True)
-def live_step(
-        # the arm: ik_kernel.solve_one's chain and parameters, the target in the body frame
-        c_dofs, c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper, c_natural, target,
-        ik_weight, ik_max_iterations, ik_null_gain, ik_damping, ik_max_step, ik_pos_tol, ik_ori_tol,
-        # the actor: fk_kernel._state's tables, posture (degrees), base, the hand-center joint
-        j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, base_R, base_p,
-        s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius, q, hc_joint,
-        # the fingers: hand kinematics, groups, the goal posture; ``fingers`` False = arm only
-        fingers, h_wrist, h_parent, h_offsets, h_axes, h_dof, h_sensor_joint, h_sensor_offset, h_sensor_radius,
-        g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr, q_goal, side_sensors, touch_sensors,
-        # the world (server/live/world.py's pack, with this call's use masks)
-        reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use, act_bounds, vol_use,
-        vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use, tol, fractions, touch_distance):
+def _live_step(t, world, search, target, q, q_goal, fingers):
     """One live glove frame of one hand, compiled end to end: the arm's warm-started IK
-    (``ik_kernel.solve_one``, as ``ArmIK.track``), the actor's state, what is near the
-    hand (:func:`gather_near`), the finger search (:func:`block_groups`), the state again
-    and the touching sensors (:func:`sensor_gaps`). The same functions the Python path
-    calls one by one, so the same answers.
+    (``ik_kernel.solve_one``, as ``ArmIK.track``) toward ``target`` (4, 4, body frame),
+    the actor's state, what of ``world`` (WorldArrays) is near the hand
+    (:func:`_gather_near`), the finger search toward ``q_goal`` (n,) degrees
+    (:func:`block_groups`), the state again and the touching sensors (:func:`sensor_gaps`).
+    The same functions the Python path calls one by one, so the same answers. ``t``:
+    LiveTables; ``search``: SearchParams; ``q`` (n,) degrees now; ``fingers`` False =
+    arm only.
 
     Returns (q, ik (position error m, orientation error rad, iterations, reason), state
     (rot, pos, spheres, volume poses, volume spheres, bound), touching (len(touch_sensors),)
-    bool, stage). ``stage`` 2: done; 1: the arm moved and the state is its, but an
+    bool, stage, near). ``stage`` 2: done; 1: the arm moved and the state is its, but an
     obstacle near the hand is not a primitive (kinds, o_src, near spheres follow in
     ``near``) and the caller finishes the fingers in Python; 0: ``fingers`` was False."""
-    deg = np.pi / 180.0
-    n_arm = c_dofs.shape[0]
+    arm = t.arm
+    n_arm = arm.dofs.shape[0]
     theta0 = np.empty(n_arm)
     for k in range(n_arm):
-        theta0[k] = q[c_dofs[k]] * deg
-    theta, pe, oe, its, reason = ik_kernel.solve_one(c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper,
-                                                     c_natural, target, theta0, ik_weight, ik_max_iterations,
-                                                     ik_null_gain, ik_damping, ik_max_step, ik_pos_tol, ik_ori_tol)
+        theta0[k] = q[arm.dofs[k]] * DEG
+    theta, pe, oe, its, reason = ik_kernel.solve_one(arm, t.ik, target, theta0)
     q = q.copy()
     for k in range(n_arm):
-        q[c_dofs[k]] = theta[k] * (180.0 / np.pi)
+        q[arm.dofs[k]] = theta[k] * (180.0 / np.pi)
     ik = (pe, oe, its, reason)
-    state = fk_kernel._state(j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, q * deg, base_R, base_p,
-                             s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius)
+    state = fk_kernel.state(t.actor, q * DEG, t.base_R, t.base_p)
+    touch_sensors = t.touch_sensors
     touching = np.zeros(touch_sensors.shape[0], np.bool_)
     empty = (np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros((0, 4, 4)), np.zeros((0, 2), np.int64),
              np.zeros((0, 4)), np.zeros((0, 2), np.int64))
     if not fingers:
         return q, ik, state, touching, 0, empty
     rot, pos, sph = state[0], state[1], state[2]
-    hc = pos[hc_joint:hc_joint + 1].copy()
+    hc = pos[t.hand_center:t.hand_center + 1].copy()
+    side_sensors = t.side_sensors
     own = np.empty((side_sensors.shape[0], 4))
     for i in range(side_sensors.shape[0]):
         own[i] = sph[side_sensors[i]]
-    near = gather_near(hc, own, reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use,
-                       act_bounds, vol_use, vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use)
+    near = _gather_near(hc, own, search.reach_cap, search.margin, world)
     kinds, params, poses = near[0], near[1], near[2]
     for k in range(kinds.shape[0]):
         if kinds[k] < 0:
             return q, ik, state, touching, 1, near
-    wrist_R = rot[h_wrist].copy()
-    wrist_p = pos[h_wrist].copy()
-    q2, _ = block_groups(h_parent, h_offsets, h_axes, h_dof, h_sensor_joint, h_sensor_offset, h_sensor_radius,
-                         wrist_R, wrist_p, q, q_goal, g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr,
-                         kinds, params, poses, near[4], tol, fractions)
-    state = fk_kernel._state(j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, q2 * deg, base_R, base_p,
-                             s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius)
+    wrist = t.hand.wrist
+    wrist_R = rot[wrist].copy()
+    wrist_p = pos[wrist].copy()
+    q2, _ = block_groups(t.hand, wrist_R, wrist_p, q, q_goal, t.groups, kinds, params, poses, near[4], search.tol,
+                         search.fractions)
+    state = fk_kernel.state(t.actor, q2 * DEG, t.base_R, t.base_p)
     sph = state[2]
     centres = np.empty((touch_sensors.shape[0], 3))
     radii = np.empty(touch_sensors.shape[0])
@@ -307,37 +377,50 @@ def live_step(
         radii[i] = sph[touch_sensors[i], 3]
     gaps = sensor_gaps(centres, radii, kinds, params, poses, near[4])
     for i in range(gaps.shape[0]):
-        touching[i] = gaps[i] <= touch_distance
+        touching[i] = gaps[i] <= search.touch_distance
     return q2, ik, state, touching, 2, near
 
 
+def plain(nt: tuple) -> tuple:
+    """``nt`` (a NamedTuple of the kernels) with every nested NamedTuple as a plain
+    tuple, for an entry point below. Why: numba's dispatcher types a NamedTuple argument
+    about twice as slowly as a plain tuple (measured: ~20 µs a glove frame for
+    LiveTables, WorldArrays and SearchParams), so the Python side hands over plain
+    tuples made from the NamedTuples and the kernel rebuilds them by the same classes:
+    the order is never written by hand."""
+    return tuple(plain(v) if isinstance(v, tuple) else v for v in nt)
+
+
 @njit(cache=True)
-def glove_step(
-        # the glove frame and GloveMapping.kernel_tables (server/live/mapping.py)
-        values, m_dofs, m_ends, m_ratio, m_cpl_dst, m_cpl_src, m_cpl_ratio, m_lo, m_hi, m_offset, m_identity,
-        # live_step's arguments, but the target and the goal posture, which come from the glove
-        c_dofs, c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper, c_natural,
-        ik_weight, ik_max_iterations, ik_null_gain, ik_damping, ik_max_step, ik_pos_tol, ik_ori_tol,
-        j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, base_R, base_p,
-        s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius, q, hc_joint,
-        fingers, h_wrist, h_parent, h_offsets, h_axes, h_dof, h_sensor_joint, h_sensor_offset, h_sensor_radius,
-        g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr, side_sensors, touch_sensors,
-        reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use, act_bounds, vol_use,
-        vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use, tol, fractions, touch_distance):
-    """One glove frame from its 16 values to the hand's new state in one compiled call:
-    the mapping (``kernels.glove.glove_goal``: body-frame target, finger goal,
-    couplings, limits) then :func:`live_step`. ``values`` must be finite (the caller
-    checks: GloveMapping.check_values). Returns (goal posture, openness, *live_step's
+def _named(t):
+    """:class:`LiveTables` from its :func:`plain` tuple."""
+    return LiveTables(ArmTables(*t[0]), IKParams(*t[1]), ActorTables(*t[2]), t[3], t[4], t[5], HandTables(*t[6]),
+                      GroupTables(*t[7]), t[8], t[9])
+
+
+@njit(cache=True)
+def gather_near(hc, own, reach_cap, margin, world):
+    """:func:`_gather_near` for ``world`` a :func:`plain` WorldArrays (the Python entry)."""
+    return _gather_near(hc, own, reach_cap, margin, WorldArrays(*world))
+
+
+@njit(cache=True)
+def live_step(tables, world, search, target, q, q_goal, fingers):
+    """:func:`_live_step` from Python: ``tables``, ``world``, ``search`` the
+    :func:`plain` tuples of a LiveTables, WorldArrays and SearchParams."""
+    return _live_step(_named(tables), WorldArrays(*world), SearchParams(*search), target, q, q_goal, fingers)
+
+
+@njit(cache=True)
+def glove_step(glove, values, tables, world, search, q, fingers):
+    """One glove frame from its 16 ``values`` to the hand's new state in one compiled
+    call: the mapping (``kernels.glove.glove_goal`` through ``glove``: a plain
+    GloveTables; body-frame target, finger goal, couplings, limits) then
+    :func:`_live_step` with ``tables``, ``world``, ``search`` as :func:`live_step`
+    takes them, ``q``, ``fingers``. ``values`` must be finite (the caller checks:
+    GloveMapping.check_values). Returns (goal posture, openness, *live_step's
     results)."""
-    target, goal, openness, _ = glove_goal(values, q, m_dofs, m_ends, m_ratio, m_cpl_dst, m_cpl_src, m_cpl_ratio,
-                                            m_lo, m_hi, m_offset, m_identity, fingers)
-    q2, ik, state, touching, stage, near = live_step(
-        c_dofs, c_offsets, c_axes, c_tool_off, c_tool_rot, c_lower, c_upper, c_natural, target,
-        ik_weight, ik_max_iterations, ik_null_gain, ik_damping, ik_max_step, ik_pos_tol, ik_ori_tol,
-        j_parent, j_rotation, j_skew, j_skew2, j_offsets, j_dof, base_R, base_p,
-        s_joint, s_offset, s_radius, v_joint, v_local, v_centre, v_radius, q, hc_joint,
-        fingers, h_wrist, h_parent, h_offsets, h_axes, h_dof, h_sensor_joint, h_sensor_offset, h_sensor_radius,
-        g_dofs, g_dofs_ptr, g_own, g_own_ptr, g_chain, g_chain_ptr, goal, side_sensors, touch_sensors,
-        reach_cap, margin, obj_kinds, obj_params, obj_poses, obj_bounds, obj_use, act_bounds, vol_use,
-        vol_kinds, vol_params, vol_poses, vol_bounds, spheres, sph_use, tol, fractions, touch_distance)
+    target, goal, openness, _ = glove_goal(values, q, GloveTables(*glove), fingers)
+    q2, ik, state, touching, stage, near = _live_step(_named(tables), WorldArrays(*world), SearchParams(*search),
+                                                      target, q, goal, fingers)
     return goal, openness, q2, ik, state, touching, stage, near

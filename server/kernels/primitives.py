@@ -8,9 +8,10 @@ explicit dot products): agreement within 1e-12 m, tested on random points. Why
 compiled: the closing evaluates ~100–300 points per call, 15–30 calls per grasp, and
 the numpy version pays ~40 array operations of dispatch per call.
 
-Shapes are coded by :func:`primitive_spec`; ``params`` (4,) float holds
-box: half extents x, y, z; sphere: radius; cylinder: radius, half height;
-frustum: bottom radius, top radius, height.
+Shapes come as the primitives' ``sdf_spec()`` (kind, params, pose): ``params`` (4,)
+float holds box: half extents x, y, z; sphere: radius; cylinder: radius, half height;
+frustum: bottom radius, top radius, height. Reference: ``obj.query``
+(prehension.objects.primitives), tolerance 1e-12 m (tests/server/kernels/test_primitives.py).
 """
 
 from __future__ import annotations
@@ -19,30 +20,10 @@ import numpy as np
 from numba import njit
 
 from prehension.objects.base import ZERO_LENGTH
-
-BOX, SPHERE, CYLINDER, FRUSTUM = 0, 1, 2, 3
-
-
-def primitive_spec(obj) -> tuple[int, np.ndarray, np.ndarray] | None:
-    """(kind, params (4,), pose (4, 4)) of a primitive object, or None for any other
-    shape (meshes, composites), which keep their own query."""
-    shape = getattr(obj, "shape", "")
-    p = np.zeros(4)
-    if shape in ("box", "cube"):
-        p[:3] = obj._half
-        kind = BOX
-    elif shape == "sphere":
-        p[0] = obj._radius
-        kind = SPHERE
-    elif shape == "cylinder":
-        p[0], p[1] = obj._radius, 0.5 * obj._height
-        kind = CYLINDER
-    elif shape == "frustum":
-        p[0], p[1], p[2] = obj._r0, obj._r1, obj._height
-        kind = FRUSTUM
-    else:
-        return None
-    return kind, p, obj._pose
+from prehension.objects.primitives import SDF_BOX as BOX
+from prehension.objects.primitives import SDF_CYLINDER as CYLINDER
+from prehension.objects.primitives import SDF_SPHERE as SPHERE
+from prehension.server.kernels._blocks import to_local
 
 
 @njit(cache=True)
@@ -156,11 +137,7 @@ def query(kind, prm, pose, points):
     normal = np.empty((n, 3))
     out = np.empty(7)
     for i in range(n):
-        px, py, pz = points[i, 0] - pose[0, 3], points[i, 1] - pose[1, 3], points[i, 2] - pose[2, 3]
-        # local = (p - t) @ R
-        x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
-        y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
-        z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
+        x, y, z = to_local(pose, points[i, 0], points[i, 1], points[i, 2])
         _local(kind, prm, x, y, z, out)
         dist[i] = out[0]
         for r in range(3):
@@ -173,17 +150,13 @@ def query(kind, prm, pose, points):
 def offer_primitive(kind, prm, pose, centres, radius, code, gaps, best, points, normals):
     """Offer a primitive to every sensor: centres (k, m, 3) world, radius (m,). Where
     distance − radius < gaps[t, s], store that gap, ``code`` in best and the closest
-    point and normal in points / normals (k, m, 3), in place."""
+    point and normal in points / normals (k, m, 3), in place (:func:`query` and
+    :func:`offer` fused: no (k·m, 3) temporaries, half the time in the closing)."""
     k, m = centres.shape[0], centres.shape[1]
     out = np.empty(7)
     for t in range(k):
         for s in range(m):
-            px = centres[t, s, 0] - pose[0, 3]
-            py = centres[t, s, 1] - pose[1, 3]
-            pz = centres[t, s, 2] - pose[2, 3]
-            x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
-            y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
-            z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
+            x, y, z = to_local(pose, centres[t, s, 0], centres[t, s, 1], centres[t, s, 2])
             _local(kind, prm, x, y, z, out)
             g = out[0] - radius[s]
             if g < gaps[t, s]:
@@ -251,10 +224,7 @@ def spheres_collide(kind, prm, pose, origin, local, back, ts, radii):
                 wx = origin[c, 0] + local[c, i, 0] + t * back[c, 0]
                 wy = origin[c, 1] + local[c, i, 1] + t * back[c, 1]
                 wz = origin[c, 2] + local[c, i, 2] + t * back[c, 2]
-                px, py, pz = wx - pose[0, 3], wy - pose[1, 3], wz - pose[2, 3]
-                x = px * pose[0, 0] + py * pose[1, 0] + pz * pose[2, 0]
-                y = px * pose[0, 1] + py * pose[1, 1] + pz * pose[2, 1]
-                z = px * pose[0, 2] + py * pose[1, 2] + pz * pose[2, 2]
+                x, y, z = to_local(pose, wx, wy, wz)
                 _local(kind, prm, x, y, z, res)
                 if res[0] < radii[i]:
                     out[c, j] = True

@@ -12,17 +12,18 @@ obstacle, and the blocked fingers' refinements through a second one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
 
-from prehension.server.kernels import live as live_kernel
-from prehension.server.kernels.primitives import primitive_spec
-from prehension.server.kernels.primitives import query as primitive_query
 from prehension.kinematics.model import FINGER_NAMES, HAND_DOFS, PREFIX, ActorModel
+from prehension.server.kernels import live as live_kernel
+from prehension.server.kernels.fk import actor_tables
+from prehension.server.kernels.live import GroupTables, LiveTables, SearchParams
 from prehension.server.scene.actors import Actor
-from prehension.server.sensors.closing import TOUCH_DISTANCE, hand_kinematics, hand_sensor_centres
+from prehension.server.sensors.closing import TOUCH_DISTANCE
+from prehension.server.sensors.hand import hand_kinematics, hand_sensor_centres
+from prehension.server.sensors.proximity import surface_query
 
 #: A finger may end this far (metres) inside something while blocked (bisection slack).
 BLOCK_TOLERANCE = 1e-4
@@ -61,18 +62,6 @@ def side_sensor_index(model: ActorModel, side: str) -> np.ndarray:
     return idx
 
 
-@dataclass(frozen=True, eq=False)
-class _GroupTables:
-    """``finger_groups`` as the flat arrays :func:`prehension.server.kernels.live.block_groups` takes."""
-
-    dofs: np.ndarray
-    dofs_ptr: np.ndarray
-    own: np.ndarray
-    own_ptr: np.ndarray
-    chain: np.ndarray  # per group, the subtree joints carrying its sensors (parents first)
-    chain_ptr: np.ndarray
-
-
 def _csr(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     ptr = np.zeros(len(parts) + 1, dtype=np.int64)
     ptr[1:] = np.cumsum([len(p) for p in parts])
@@ -81,7 +70,9 @@ def _csr(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 
 @lru_cache(maxsize=64)
-def group_tables(model: ActorModel, side: str) -> _GroupTables:
+def group_tables(model: ActorModel, side: str) -> GroupTables:
+    """:func:`finger_groups` as the CSR arrays the live kernel takes, with the subtree
+    joints carrying each group's sensors (cached per model and side)."""
     hk = hand_kinematics(model, side)
     groups = finger_groups(model, side)
     chains = []
@@ -96,16 +87,7 @@ def group_tables(model: ActorModel, side: str) -> _GroupTables:
     dofs, dofs_ptr = _csr([d for d, _ in groups])
     own, own_ptr = _csr([o for _, o in groups])
     chain, chain_ptr = _csr(chains)
-    return _GroupTables(dofs, dofs_ptr, own, own_ptr, chain, chain_ptr)
-
-
-def _distance(obj, points: np.ndarray) -> np.ndarray:
-    """(n,) signed distances of points (n, 3) world to obj (compiled for primitives,
-    equal to ``obj.query`` within 1e-12 m)."""
-    spec = primitive_spec(obj)
-    if spec is None:
-        return obj.query(points).distance
-    return primitive_query(*spec, np.ascontiguousarray(points, dtype=np.float64))[0]
+    return GroupTables(dofs, dofs_ptr, own, own_ptr, chain, chain_ptr)
 
 
 def _free(hk, q0, q_goal, wrist_R, wrist_p, moves, obstacles, spheres) -> list[np.ndarray]:
@@ -130,7 +112,7 @@ def _free(hk, q0, q_goal, wrist_R, wrist_p, moves, obstacles, spheres) -> list[n
     flat, r, owner = np.concatenate(pts), np.concatenate(rad), np.concatenate(rows)
     bad = np.zeros(len(flat), bool)
     for o in obstacles:
-        bad |= ~(_distance(o, flat) - r >= -BLOCK_TOLERANCE)
+        bad |= ~(surface_query(o, flat)[0] - r >= -BLOCK_TOLERANCE)
     if len(spheres):
         d = np.linalg.norm(flat[:, None, :] - spheres[None, :, :3], axis=-1) - r[:, None] - spheres[None, :, 3]
         bad |= ~np.all(d >= -BLOCK_TOLERANCE, axis=1)
@@ -189,53 +171,33 @@ def touching(a: Actor, side: str, obstacles, spheres: np.ndarray) -> np.ndarray:
     s = a.spheres[idx]
     gap = np.full(len(idx), np.inf)
     for o in obstacles:
-        gap = np.minimum(gap, _distance(o, s[:, :3]) - s[:, 3])
+        gap = np.minimum(gap, surface_query(o, s[:, :3])[0] - s[:, 3])
     if len(spheres):
         d = np.linalg.norm(s[:, None, :3] - spheres[None, :, :3], axis=-1) - s[:, None, 3] - spheres[None, :, 3]
         gap = np.minimum(gap, d.min(axis=1))
     return idx[gap <= TOUCH_DISTANCE]
 
 
-@dataclass(frozen=True, eq=False)
-class LiveTables:
-    """Everything of one actor's hand that ``live_kernel.live_step`` takes and that does
-    not change from frame to frame (built once per actor and side)."""
-
-    arm: tuple  # ArmIK.track_kernel_args()[0]
-    ik: tuple  # ... [1]
-    joints: tuple  # fk_kernel._all_tables: joint tables
-    sensors: tuple  # ... sensor and volume tables
-    hand_center: int
-    hand: tuple  # wrist, parent, offsets, axes, dof, sensor_joint, sensor_offset, sensor_radius
-    groups: tuple  # group_tables as CSR arrays
-    side_sensors: np.ndarray  # the side's sensors (the hand's own extent)
-    touch_sensors: np.ndarray  # the side's contact sensors (touching)
-    base: tuple  # the actor's base rotation (3, 3) and position (3,), contiguous (a base never changes)
-    glove_head: tuple = ()  # glove_step's arguments from arm to sensors, flattened once
-    tail: tuple = ()  # ... and from hand to touch_sensors
-
-
-def live_tables(a: Actor, side: str) -> LiveTables:
+def live_tables(a: Actor, side: str) -> tuple[LiveTables, tuple]:
+    """``a``'s hand ``side`` as the live kernel takes it: the LiveTables and their
+    ``live_kernel.plain`` form (built once per actor and side: a base and a model never
+    change)."""
     cached = a._live_tables.get(side)
     if cached is None:
-        from prehension.server.kernels.fk import _all_tables
-
-        hk = hand_kinematics(a.model, side)
-        t = group_tables(a.model, side)
-        arm, ik = a.ik[side].track_kernel_args
-        joints, sensors = _all_tables(a.model)
+        ik = a.ik[side]
         idx = np.asarray(side_sensor_index(a.model, side), dtype=np.int64)
-        cached = LiveTables(arm, ik, joints, sensors, int(a.model.hand_center_joint(side)),
-                            (int(hk.wrist), hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint,
-                             hk.sensor_offset, hk.sensor_radius),
-                            (t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr),
-                            idx, np.ascontiguousarray(idx[a.contact_mask[idx]]),
-                            (np.ascontiguousarray(a.base[:3, :3], dtype=float),
-                             np.ascontiguousarray(a.base[:3, 3], dtype=float)))
-        cached = replace(cached, glove_head=(*cached.arm, *cached.ik, *cached.joints, *cached.base, *cached.sensors),
-                         tail=(*cached.hand, *cached.groups, cached.side_sensors, cached.touch_sensors))
-        a._live_tables[side] = cached
+        t = LiveTables(ik.chain, ik.params, actor_tables(a.model), np.ascontiguousarray(a.base[:3, :3], dtype=float),
+                       np.ascontiguousarray(a.base[:3, 3], dtype=float), int(a.model.hand_center_joint(side)),
+                       hand_kinematics(a.model, side).tables, group_tables(a.model, side), idx,
+                       np.ascontiguousarray(idx[a.contact_mask[idx]]))
+        cached = a._live_tables[side] = (t, live_kernel.plain(t))
     return cached
+
+
+@lru_cache(maxsize=16)
+def _search(reach_cap: float, margin: float) -> tuple:
+    """SearchParams of a call, as the kernels' entry points take them (plain)."""
+    return tuple(SearchParams(float(reach_cap), float(margin), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE))
 
 
 def live_step(a: Actor, side: str, target_body: np.ndarray, q_goal: np.ndarray | None, pack, masks,
@@ -243,31 +205,29 @@ def live_step(a: Actor, side: str, target_body: np.ndarray, q_goal: np.ndarray |
     """One glove frame of ``a``'s hand ``side`` through ``live_kernel.live_step``: the arm
     follows ``target_body`` (4, 4, body frame) by warm-started IK and, unless ``q_goal``
     is None (a holding hand), the fingers move toward ``q_goal`` as far as contacts let
-    them. Updates the actor (posture, state, version). Returns (IK errors (position m,
+    them. ``pack`` a synced WorldPack, ``masks`` its use masks (WorldPack.use_masks).
+    Updates the actor (posture, state, version). Returns (IK errors (position m,
     orientation rad, iterations, reason code), touching sensor indices or None, and, when
     an obstacle near the hand is not a primitive, the ``gather_near`` result for the
     numpy finger path (the arm has moved, the fingers not); else None)."""
-    t = live_tables(a, side)
+    t, tables = live_tables(a, side)
     fingers = q_goal is not None
-    out = live_kernel.live_step(
-        *t.arm, np.ascontiguousarray(target_body), *t.ik, *t.joints, *t.base, *t.sensors, a.q, t.hand_center,
-        fingers, *t.hand, *t.groups, a.q if q_goal is None else q_goal, t.side_sensors, t.touch_sensors,
-        reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
+    out = live_kernel.live_step(tables, tuple(pack.world_arrays(*masks)), _search(reach_cap, margin),
+                                np.ascontiguousarray(target_body), a.q, a.q if q_goal is None else q_goal, fingers)
     return _take(a, t, *out)
 
 
-def glove_step(a: Actor, side: str, values: np.ndarray, glove_tables: tuple, fingers: bool, pack, masks,
+def glove_step(a: Actor, side: str, values: np.ndarray, glove_tables, fingers: bool, pack, masks,
                reach_cap: float, margin: float):
     """:func:`live_step` toward what a glove frame's 16 ``values`` (finite: checked by
-    ``glove_mapping.check_values``) ask through ``glove_tables``
-    (GloveMapping.kernel_tables), the mapping inside the same compiled call
-    (``live_kernel.glove_step``). ``fingers`` False: a holding hand, the arm only.
-    Returns live_step's three results, then the goal posture (for the numpy finger
-    path; None when not ``fingers``) and the glove's openness."""
-    t = live_tables(a, side)
-    goal, openness, *out = live_kernel.glove_step(
-        values, *glove_tables, *t.glove_head, a.q, t.hand_center, fingers, *t.tail,
-        reach_cap, margin, *pack.world_args(*masks), BLOCK_TOLERANCE, _FRACTIONS, TOUCH_DISTANCE)
+    ``mapping.check_values``) ask through ``glove_tables`` (GloveMapping.kernel_tables),
+    the mapping inside the same compiled call (``live_kernel.glove_step``). ``fingers``
+    False: a holding hand, the arm only. Returns live_step's three results, then the
+    goal posture (for the numpy finger path; None when not ``fingers``) and the glove's
+    openness."""
+    t, tables = live_tables(a, side)
+    goal, openness, *out = live_kernel.glove_step(tuple(glove_tables), values, tables, tuple(pack.world_arrays(*masks)),
+                                                  _search(reach_cap, margin), a.q, fingers)
     return (*_take(a, t, *out), goal if fingers else None, openness)
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from prehension.server.errors import ServerError
 from prehension.kinematics.model import FINGER_NAMES, LIMITS_DEG
 from prehension.kinematics.spatial import rpy_to_matrix
-from prehension.server.kernels.glove import glove_goal
+from prehension.server.kernels.glove import GloveTables, glove_goal
 
 FL3_PER_FL2 = 2.0 / 3.0
 FINGER_ORDER = ("thumb",) + FINGER_NAMES  # the glove frame's order (DESIGN.md)
@@ -83,18 +83,19 @@ class GloveMapping:
         service's glove frames take the same kernel inside ``live_kernel.glove_step``.
         GloveMappingError for values of a wrong shape or not finite."""
         values = check_values(values)
-        target, goal, openness, _ = glove_goal(values, np.asarray(q, float), *self.kernel_tables(model, side),
+        target, goal, openness, _ = glove_goal(values, np.asarray(q, float), self.kernel_tables(model, side),
                                                 fingers)
         return target, (goal if fingers else None), openness
 
-    def kernel_tables(self, model, side: str) -> tuple:
-        """``glove_goal``'s arguments after (values, q) for ``model``'s hand ``side``:
-        built once per model and side."""
+    def kernel_tables(self, model, side: str) -> GloveTables:
+        """This mapping for ``model``'s hand ``side`` as the kernels take it: built once
+        per model and side."""
         key = (id(model), side)
         t = self._tables.get(key)
         if t is None or t[0] is not model:
-            t = self._tables[key] = (model, _goal_tables(model, side, self.fl3_per_fl2)
-                                     + (np.ascontiguousarray(self.palm_offset, dtype=float), self._identity_offset))
+            t = self._tables[key] = (model, GloveTables(
+                *_goal_tables(model, side, self.fl3_per_fl2),
+                np.ascontiguousarray(self.palm_offset, dtype=float), bool(self._identity_offset)))
         return t[1]
 
     def hand_target(self, values, base: np.ndarray) -> np.ndarray:

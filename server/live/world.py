@@ -22,14 +22,16 @@ from typing import Any
 
 import numpy as np
 
-from prehension.server.kernels.primitives import primitive_spec
+from prehension.server.kernels import live as live_kernel
+from prehension.server.kernels.live import WorldArrays
+from prehension.server.sensors.proximity import sdf_spec
 
 #: Kind code of an object the compiled kernels cannot query (a mesh, a composite).
 OTHER = -1
 
 
 def _spec(obj) -> tuple[int, np.ndarray]:
-    spec = primitive_spec(obj)
+    spec = sdf_spec(obj)
     return (OTHER, np.zeros(4)) if spec is None else (spec[0], spec[1])
 
 
@@ -169,24 +171,24 @@ class WorldPack:
             self._plain_masks[key] = (obj_use, vol_use, sph_use)
         return obj_use, vol_use, sph_use
 
-    def world_args(self, obj_use, vol_use, sph_use) -> tuple:
-        """The pack and the masks in ``live_kernel.gather_near``'s order (after its
-        hand centres, own spheres, reach cap and margin)."""
-        return (self.obj_kinds, self.obj_params, self.obj_poses, self.obj_bounds, obj_use, self.act_bounds,
-                vol_use, self.vol_kinds, self.vol_params, self.vol_poses, self.vol_bounds, self.spheres, sph_use)
+    def world_arrays(self, obj_use, vol_use, sph_use) -> WorldArrays:
+        """The pack with this call's use masks (see :meth:`use_masks`), as the live
+        kernels take it (their entry points: as ``tuple(...)``, ``live_kernel.plain``)."""
+        return WorldArrays(self.obj_kinds, self.obj_params, self.obj_poses, self.obj_bounds, obj_use, self.act_bounds,
+                           vol_use, self.vol_kinds, self.vol_params, self.vol_poses, self.vol_bounds, self.spheres,
+                           sph_use)
 
     def near(self, scene, a, sides, target: str, reach_cap: float, margin: float) -> Near:
         """What ``a``'s hands ``sides`` could touch (see live_kernel.gather_near and
         :meth:`use_masks`). Call :meth:`sync` first."""
-        from prehension.server.kernels import live as live_kernel
-        from prehension.server.live.fingers import side_sensor_index
+        from prehension.server.live.fingers import side_sensor_index  # fingers imports the scene: a cycle
 
         model = a.model
         hc = np.array([a.frames.positions[model.hand_center_joint(s)] for s in sides])
         own_idx = [side_sensor_index(model, s) for s in sides]
         own = a.spheres[own_idx[0]] if len(own_idx) == 1 else a.spheres[np.concatenate(own_idx)]
         out = live_kernel.gather_near(hc, np.ascontiguousarray(own), reach_cap, margin,
-                                      *self.world_args(*self.use_masks(scene, a, sides, target)))
+                                      tuple(self.world_arrays(*self.use_masks(scene, a, sides, target))))
         return Near(self, *out)
 
 

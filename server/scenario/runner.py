@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-
 from prehension import protocol
 from prehension.protocol.recording import RecordingWriter
 from prehension.server.errors import ServerError
@@ -112,7 +111,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None, rate: float | N
         except SceneError as exc:
             where = f"{scenario.filename}:{line}" if line else scenario.filename
             errors.append({"time": round(scene.time, 9), "line": line, "code": exc.code, "message": exc.message})
-            scene._event("error", {"code": exc.code, "message": exc.message, "cmd": command.cmd, "where": where})
+            scene.add_event("error", {"code": exc.code, "message": exc.message, "cmd": command.cmd, "where": where})
             log.warning("%s: %s: %s", where, command.cmd, exc.message)
 
     def publish(frame: int) -> None:

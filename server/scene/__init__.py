@@ -10,9 +10,10 @@ Per hand: ``idle → reaching → closing → holding → releasing → idle``.
 * reaching: the arm follows a :class:`~prehension.server.motion.JointTrajectory` from its posture
   at the command to the IK posture of the grasp frame while the fingers open to the
   strategy's preshape;
-* closing: when the reach ends, the multi-sensor closing (:func:`prehension.server.sensors.closing.close_hands`)
-  runs once against the world as it is then (objects, other actors' bodies as
-  obstacles, other actors' sensors as static spheres); the fingers then move from the
+* closing: when the reach ends, the grasp pipeline's closing
+  (:func:`prehension.server.grasp.pipeline.close`) runs once against the world as it
+  is then (objects, other actors' bodies as obstacles, other actors' sensors as static
+  spheres); the fingers then move from the
   preshape to that closed posture over :data:`CLOSE_TIME`;
 * holding: the object's pose relative to the hand-center frame is stored; each step the
   object is put back at ``hand_center @ relative`` of its *primary* holder, the hand
@@ -27,6 +28,7 @@ Postures are degrees in ``model.dof_names`` order.
 
 from __future__ import annotations
 
+from prehension.kinematics.model import PREFIX
 from prehension.server.scene.actors import (
     EXCLUDED_SENSOR,
     PHASES,
@@ -39,18 +41,9 @@ from prehension.server.scene.actors import (
     head_mesh,
     palm_frustum_params,
 )
-from prehension.server.scene.core import (
-    APPROACH_DISTANCE,
-    APPROACH_FRACTION,
-    CLOSE_TIME,
-    GIVE_SHARE_TIME,
-    HANDSHAKE_PALM,
-    HANDSHAKE_POSITION_PER_H,
-    QUALITY_EDGES,
-    RELEASE_OPEN_FRACTION,
-    Scene,
-)
-from prehension.kinematics.model import PREFIX
+from prehension.server.scene.choreography import GIVE_SHARE_TIME, HANDSHAKE_PALM, HANDSHAKE_POSITION_PER_H
+from prehension.server.scene.core import CLOSE_TIME, Scene
+from prehension.server.scene.jobs import APPROACH_DISTANCE, APPROACH_FRACTION, QUALITY_EDGES, RELEASE_OPEN_FRACTION
 
 __all__ = [
     "APPROACH_DISTANCE", "APPROACH_FRACTION", "CLOSE_TIME", "EXCLUDED_SENSOR", "GIVE_SHARE_TIME",

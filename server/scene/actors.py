@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from prehension import protocol
-from prehension.server.errors import ServerError
+from prehension.server.errors import RequestError
 from prehension.server.grasp.frame import FrameSearch
 from prehension.server.ik import ArmIK
 from prehension.server.kernels.fk import actor_state
@@ -29,17 +29,9 @@ PHASES = ("idle", "reaching", "closing", "holding", "releasing", "offering", "ap
 EXCLUDED_SENSOR = "hand_center"  # the approach sensor: no part of closing, not a contact sensor
 
 
-class SceneError(ServerError):
+class SceneError(RequestError):
     """A command the scene cannot carry out. ``code``: ``unknown_actor``,
     ``unknown_object``, ``unreachable``, ``busy`` or ``bad_request``."""
-
-    def __init__(self, code: str, message: str):
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-    def to_error(self) -> dict[str, str]:
-        return {"code": self.code, "message": self.message}
 
 
 @dataclass(frozen=True)

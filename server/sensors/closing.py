@@ -24,12 +24,12 @@ from typing import Sequence
 
 import numpy as np
 
-from prehension.server.errors import ServerError
+from prehension.kinematics.model import FINGER_NAMES, ActorModel
 from prehension.server.kernels import hand as hand_kernel
 from prehension.server.kernels import primitives as primitive_kernel
 from prehension.server.kernels.fk import forward_kinematics_one
-from prehension.kinematics.model import FINGER_NAMES, PREFIX, ActorModel
-from prehension.server.sensors.proximity import sphere_query
+from prehension.server.sensors.hand import hand_kinematics, hand_sensor_centres
+from prehension.server.sensors.proximity import offer_to_spheres
 from prehension.server.grasp.strategies import Strategy, closing_rates
 
 #: A sensor is active when its gap to something is at most this (metres).
@@ -41,56 +41,11 @@ STEP = 1.0 / 8.0
 MAX_STEPS = 400
 SUBDIVISIONS = 8
 
-
-class SensorError(ServerError):
-    """Malformed closing input (unknown side, wrong posture shape)."""
-
-
-@dataclass(frozen=True, eq=False)
-class HandKinematics:
-    """FK of one hand's subtree relative to its wrist frame (the arm is still while
-    the fingers close); parents come before children."""
-
-    joints: np.ndarray  # (h,) model joint indices, parents before children
-    parent: np.ndarray  # (h,) index into ``joints`` or -1 for the wrist
-    offsets: np.ndarray  # (h, 3)
-    axes: np.ndarray  # (h, 3)
-    dof: np.ndarray  # (h,) model DOF index or -1
-    sensors: np.ndarray  # (m,) model sensor indices carried by the hand subtree or the wrist
-    sensor_joint: np.ndarray  # (m,) index into ``joints``, or -1 for the wrist
-    sensor_offset: np.ndarray  # (m, 3)
-    sensor_radius: np.ndarray  # (m,)
-    wrist: int  # model joint index of the wrist (wrist_pivot)
-
-
-@lru_cache(maxsize=64)
-def hand_kinematics(model: ActorModel, side: str) -> HandKinematics:
-    if side not in PREFIX:
-        raise SensorError(f"unknown side {side!r}")
-    wrist = model.joint(PREFIX[side] + "wrist_pivot")
-    inside = {wrist: -1}
-    joints = []
-    for j in range(len(model.joint_names)):
-        p = int(model.joint_parent[j])
-        if p in inside and j != wrist:
-            inside[j] = len(joints)
-            joints.append(j)
-    joints = np.array(joints)
-    parent = np.array([inside[int(model.joint_parent[j])] for j in joints])
-    prefix = PREFIX[side]
-    sensors = np.array([i for i, n in enumerate(model.sensor_names)
-                        if n.startswith(prefix) and int(model.sensor_joint[i]) in inside and n != prefix + "hand_center"])
-    return HandKinematics(
-        joints, parent, model.joint_offset[joints].copy(), model.joint_axis[joints].copy(),
-        model.joint_dof[joints].copy(), sensors,
-        np.array([inside[int(model.sensor_joint[s])] for s in sensors]),
-        model.sensor_offset[sensors].copy(), model.sensor_radius[sensors].copy(), wrist)
-
-
-def hand_sensor_centres(hk: HandKinematics, q_deg: np.ndarray, wrist_R: np.ndarray, wrist_p: np.ndarray) -> np.ndarray:
-    """(B, m, 3) world centres of the hand's sensors for postures q_deg (B, n) degrees."""
-    return hand_kernel.sensor_centres(hk.parent, hk.offsets, hk.axes, hk.dof, np.radians(q_deg),
-                                      wrist_R, wrist_p, hk.sensor_joint, hk.sensor_offset)
+# What a sensor's closest target is, as one int64 per (trial, sensor) so the compiled
+# offers can keep it with the gap: object o is o; static sphere j is STATIC_CODE + j;
+# sensor j of closing hand h is HAND_CODE * (h + 1) + j.
+STATIC_CODE = 10_000  # more objects than this cannot be told from static spheres
+HAND_CODE = 1_000_000  # nor more static spheres, nor more sensors per hand, than the gap to this
 
 
 @dataclass(frozen=True)
@@ -306,24 +261,10 @@ def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
     normals = [np.zeros((k, len(h.names), 3)) for h in work]
     # compiled offers update the arrays in place (keep the strictly smaller gap, so the
     # first of equal targets wins, as the order objects, static spheres, sensor pairs)
-    specs = [primitive_kernel.primitive_spec(obj) for obj in objects]
-
     for i, h in enumerate(work):
-        shape = (k, len(h.names))
         out = (gaps[i], best[i], points[i], normals[i])
-        flat = None
         for o, obj in enumerate(objects):
-            if specs[o] is not None:
-                kind, prm, pose = specs[o]
-                primitive_kernel.offer_primitive(kind, prm, pose, centres[i], h.radius, o, *out)
-                continue
-            if flat is None:
-                flat = centres[i].reshape(-1, 3)
-                radii = np.broadcast_to(h.radius, shape).reshape(-1)
-            dist, closest, normal = sphere_query(obj, flat, radii, TOUCH_DISTANCE)
-            g = dist.reshape(k, -1) - h.radius
-            primitive_kernel.offer(*out, g, np.full(shape, o, dtype=np.int64), closest.reshape(k, -1, 3),
-                                   normal.reshape(k, -1, 3))
+            offer_to_spheres(obj, centres[i], h.radius, o, *out, TOUCH_DISTANCE)
         if len(static):
             diff = centres[i][:, :, None, :] - static[None, None, :, :3]
             dist = np.linalg.norm(diff, axis=-1)
@@ -333,7 +274,7 @@ def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
             c = static[j]
             nrm = np.take_along_axis(diff, j[..., None, None].repeat(3, -1), 2)[:, :, 0] / np.maximum(
                 np.take_along_axis(dist, j[..., None], -1), 1e-12)
-            primitive_kernel.offer(*out, g, (10_000 + j).astype(np.int64), c[..., :3] + nrm * c[..., 3:4], nrm)
+            primitive_kernel.offer(*out, g, (STATIC_CODE + j).astype(np.int64), c[..., :3] + nrm * c[..., 3:4], nrm)
     for (a, b), mask in pair_mask.items():
         if not mask.any():
             continue
@@ -342,16 +283,16 @@ def _evaluate(work, objects, static, pair_mask, fractions, names, static_labels)
         roles = ((a, b, ga, pa),) if a == b else ((a, b, ga, pa), (b, a, gb, pb))
         for side, other, g, partner in roles:
             primitive_kernel.offer_partners(centres[side], centres[other], work[other].radius, g, partner,
-                                            1_000_000 * (other + 1), gaps[side], best[side], points[side],
+                                            HAND_CODE * (other + 1), gaps[side], best[side], points[side],
                                             normals[side])
 
     def info(i, t, s):
         code = int(best[i][t, s])
-        if code >= 1_000_000:
-            other_hand = code // 1_000_000 - 1
-            target = f"sensor:{work[other_hand].spec.label or other_hand}/{work[other_hand].names[code % 1_000_000]}"
-        elif code >= 10_000:
-            target = f"sensor:{static_labels[code - 10_000]}"
+        if code >= HAND_CODE:
+            other_hand = code // HAND_CODE - 1
+            target = f"sensor:{work[other_hand].spec.label or other_hand}/{work[other_hand].names[code % HAND_CODE]}"
+        elif code >= STATIC_CODE:
+            target = f"sensor:{static_labels[code - STATIC_CODE]}"
         else:
             target = f"object:{names[code]}"
         return target, points[i][t, s].copy(), normals[i][t, s].copy()

@@ -16,7 +16,7 @@ import pytest
 import zmq
 
 from prehension import protocol
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 BENCH = ROOT / "benchmarks"
 

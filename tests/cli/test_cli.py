@@ -2,7 +2,7 @@ import subprocess
 import sys
 
 from prehension.cli import COMMANDS
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 
 def test_top_level_help_lists_every_command(run_cli):

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 
 @pytest.mark.parametrize("argv", [["record"], ["render"], ["ctl"], ["view"], ["view", "text"], ["export", "bvh"]])

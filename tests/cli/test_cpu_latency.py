@@ -16,7 +16,7 @@ import pytest
 from prehension import cpu_latency
 from prehension.cli import CliError
 from prehension.cpu_latency import CpuLatencyError, CpuLatencyRequest
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 REAL = cpu_latency.DEVICE
 CAN_HOLD = os.path.exists(REAL) and os.access(REAL, os.W_OK)

@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from prehension.protocol.recording import read_recording
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 pytestmark = pytest.mark.e2e
 

@@ -11,8 +11,8 @@ import zmq
 
 from prehension import protocol
 from prehension.transport.security import curve_client, load_keys
-from tests.conftest import ROOT, cli_env
-from tests.conftest import free_ports as _ports, start_cli as _start, stop_process as _stop
+from tests.support.processes import ROOT, cli_env
+from tests.support.processes import free_ports as _ports, start_cli as _start, stop_process as _stop
 
 pytestmark = pytest.mark.e2e
 

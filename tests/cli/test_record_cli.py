@@ -13,7 +13,7 @@ import zmq
 
 from prehension import protocol
 from prehension.protocol.recording import read_recording
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 RATE_HZ = 200.0
 

@@ -10,8 +10,9 @@ import zmq
 from PIL import Image
 
 from prehension import protocol
-from tests.support.clients import T0_NS, base_pose, model_message, motion, posture_message, write_recording
-from tests.conftest import ROOT, cli_env
+from prehension.kinematics.wire import model_message
+from tests.support.clients import T0_NS, base_pose, motion, posture_message, write_recording
+from tests.support.processes import ROOT, cli_env
 
 
 def test_gif_from_recording(run_cli, tmp_path):

@@ -11,7 +11,7 @@ import zmq
 
 from prehension import protocol
 from tests.support.clients import scene_message
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 
 def test_text_once_shows_actor_phase_and_holds(free_tcp_port):

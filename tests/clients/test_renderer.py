@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from PIL import Image
 
+from prehension import protocol
 from prehension.clients.errors import ClientError
 from prehension.clients.renderer import RenderOptions, render
 from prehension.clients.timeline import frame_times, load_timeline, parse_frames
@@ -68,3 +71,28 @@ def test_bad_requests():
         with pytest.raises(ClientError):
             parse_frames(spec, 10)
     assert parse_frames("-1", 10) == [9] and parse_frames("::4", 10) == [0, 4, 8]
+
+
+def _changed(a, b) -> int:
+    """Pixels that differ between two pictures."""
+    x, y = (np.asarray(Image.open(p))[..., :3].astype(int) for p in (a, b))
+    return int((np.abs(x - y).max(axis=-1) > 3).sum())
+
+
+def test_body_volumes_come_from_the_model_message(timeline, tmp_path, caplog):
+    snap = timeline.snapshot(timeline.span()[1])
+    state = snap.actors[0]
+    assert state.model.has_tree and state.model.volumes
+    opts = RenderOptions(size=(300, 300))
+    render([snap], tmp_path / "body.png", opts)
+    state.model = dataclasses.replace(state.model, volumes=())  # a tree without volumes
+    render([snap], tmp_path / "bones.png", opts)
+    assert _changed(tmp_path / "body.png", tmp_path / "bones.png") > 300  # torso, head, arms
+    # an old recording of a layout this version does not build: bones only, and a warning
+    m = state.model
+    state.model = protocol.Model(m.actor, m.dof_names, m.dof_limits, ("x",) + m.joint_names[1:],
+                                 m.joint_parents, m.sensor_names, m.sensor_joint, m.height, m.base)
+    with caplog.at_level("WARNING"):
+        render([snap], tmp_path / "old.png", opts)
+    assert _changed(tmp_path / "old.png", tmp_path / "bones.png") == 0
+    assert any("body volumes not drawn" in r.getMessage() for r in caplog.records)

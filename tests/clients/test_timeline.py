@@ -7,10 +7,11 @@ import pytest
 
 from prehension import protocol
 from prehension.clients.errors import ExportError
-from prehension.protocol.recording import RecordingWriter
-from prehension.clients.timeline import frame_times, load_timeline
+from prehension.clients.timeline import Timeline, actor_model, frame_times, load_timeline
 from prehension.kinematics.model import build_model
-from tests.support.clients import T0_NS, base_pose, model_message, posture_message
+from prehension.kinematics.wire import model_message
+from prehension.protocol.recording import RecordingWriter
+from tests.support.clients import T0_NS, base_pose, posture_message
 
 
 def test_postures_unlike_their_model_or_without_one_are_skipped(tmp_path):
@@ -49,3 +50,49 @@ def test_empty_recording_has_no_frames(tmp_path):
         frame_times(tl, 10)
     with pytest.raises(ExportError, match="no actor"):
         tl.check_actors(None)
+
+
+def _without_tree(msg: protocol.Model, **changes) -> protocol.Model:
+    """The model message an older server sent: the base keys only."""
+    fields = dict(actor=msg.actor, dof_names=msg.dof_names, dof_limits=msg.dof_limits,
+                  joint_names=msg.joint_names, joint_parents=msg.joint_parents,
+                  sensor_names=msg.sensor_names, sensor_joint=msg.sensor_joint, height=msg.height,
+                  base=msg.base)
+    fields.update(changes)
+    return protocol.Model(**fields)
+
+
+def test_actor_model_comes_from_the_message_tree(caplog):
+    model = build_model(1.6, 0.2)
+    msg = model_message("ann", model, base_pose())
+    with caplog.at_level("WARNING"):
+        got = actor_model(msg)
+    assert not caplog.records
+    assert got.hand_length == pytest.approx(0.2) and got.joint_names == model.joint_names
+    assert actor_model(msg) is got  # cached per message
+
+
+def test_an_old_recording_falls_back_to_the_model_rebuilt_from_its_height(caplog):
+    model = build_model(1.6)
+    old = _without_tree(model_message("ann", model, base_pose()))
+    with caplog.at_level("WARNING"):
+        got = actor_model(old)
+        assert actor_model(old) is got
+    assert got.joint_names == model.joint_names and got.height == 1.6
+    assert len(caplog.records) == 1 and "no kinematic tree" in caplog.records[0].getMessage()
+    other = _without_tree(model_message("ann", model, base_pose()),
+                          joint_names=("x",) + model.joint_names[1:])
+    for _ in range(2):
+        with pytest.raises(ExportError, match="older server version"):
+            actor_model(other)
+
+
+def test_repeated_equal_models_are_kept_as_one_object():
+    model = build_model()
+    tl = Timeline()
+    first = model_message("ann", model, base_pose())
+    tl.feed(T0_NS, first)
+    tl.feed(T0_NS + 10**9, model_message("ann", model, base_pose()))
+    tl.feed(T0_NS + 2 * 10**9, model_message("ann", model, base_pose((1.0, 0.0, 0.0))))
+    (_, a), (_, b), (_, c) = tl.models["ann"]
+    assert a is first and b is first and c is not first and c.base[0, 3] == 1.0

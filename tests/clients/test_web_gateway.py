@@ -17,7 +17,7 @@ import urllib.request
 
 import pytest
 
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 pytestmark = pytest.mark.e2e
 

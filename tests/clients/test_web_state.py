@@ -17,7 +17,7 @@ from prehension.clients.web.gateway import parse_http_address
 from prehension.transport.security import is_loopback
 from prehension.clients.web.state import ClientSlots, LatestState, WebError, browser_json
 from prehension.clients.web.synthetic import SyntheticStream, yaw_pose
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prehension.glove_daemon import CalibrationError
-
-from prehension.glove_daemon import profiles
+from prehension.glove_daemon import CalibrationError, profiles
 from prehension.glove_daemon.calibration import (
     Calibration,
     PalmSample,
@@ -20,6 +18,7 @@ from prehension.glove_daemon.calibration import (
     rotation_from_quaternion,
 )
 from prehension.glove_daemon.device_bytes import angles_to_quaternion
+from prehension.kinematics.spatial import rpy_to_matrix
 
 
 def test_default_maps_full_raw_scale_to_0_90():
@@ -59,6 +58,22 @@ def test_rotations_round_trip():
         assert angles_from_rotation(rot) == pytest.approx(angles, abs=1e-6)
         q = angles_to_quaternion(*angles)
         assert np.allclose(rotation_from_quaternion(*q), rot)
+
+
+def test_angles_follow_the_system_convention():
+    # the glove's (azimuth, elevation, roll) are the system's (yaw, pitch, roll)
+    for angles in ([30, -10, 20], [-170, 80, 179]):
+        assert np.array_equal(rotation_from_angles(*angles), rpy_to_matrix(angles[2], angles[1], angles[0]))
+    # gimbal lock: roll 0, azimuth carries the rotation about Z
+    rot = rotation_from_angles(50, 90, 20)
+    azimuth, elevation, roll = angles_from_rotation(rot)
+    assert roll == 0 and elevation == pytest.approx(90)
+    assert np.allclose(rotation_from_angles(azimuth, elevation, roll), rot)
+
+
+def test_zero_quaternion_is_the_identity():
+    assert np.array_equal(rotation_from_quaternion(0, 0, 0, 0), np.eye(3))
+    assert np.allclose(rotation_from_quaternion(2, 0, 0, 0), np.eye(3))  # normalised first
 
 
 def test_tracker_inches_and_transform():

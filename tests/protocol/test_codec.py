@@ -169,7 +169,7 @@ def test_protocol_is_sans_io():
     import subprocess
     import sys
 
-    from tests.conftest import ROOT, cli_env
+    from tests.support.processes import ROOT, cli_env
 
     code = ("import sys, protocol; print(sorted(m for m in sys.modules"
             " if m.split('.')[0] in ('zmq', 'socket', 'serial')))")

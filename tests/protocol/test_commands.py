@@ -1,11 +1,14 @@
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
 
+from prehension.kinematics import anthropometry
 from prehension.protocol.commands import (
     COMMANDS,
+    DEFAULT_HEIGHT,
     IDENTITY_POSE,
     AddActor,
     AddObject,
@@ -19,6 +22,7 @@ from prehension.protocol.commands import (
     parse_request,
     pose_from_position_rpy,
 )
+from prehension.protocol.envelope import RESERVED_KEYS
 from prehension.protocol.errors import ProtocolError
 
 ROT_Z90 = [[0.0, -1.0, 0.0, 0.5], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0]]
@@ -179,6 +183,8 @@ def test_every_command_parses_and_round_trips(cmd):
     request = command.to_request(request_id=42)
     assert request["v"] == 1 and request["id"] == 42 and request["cmd"] == cmd
     assert parse_request(request) == command
+    # the request map as a client sends it, "type" included, parses even strictly
+    assert parse_request(request, strict=True) == command
 
 
 @pytest.mark.parametrize("cmd,args,field", INVALID, ids=[f"{c}-{f}-{i}" for i, (c, _, f) in enumerate(INVALID)])
@@ -252,6 +258,28 @@ def test_unknown_keys_ignored_unless_strict():
     assert dict(parse_command("add_object", {"name": "c", "shape": "cube", "params": params}).params) == {"size": 0.2}
     with pytest.raises(CommandError, match="params.mass"):
         parse_command("add_object", {"name": "c", "shape": "cube", "params": params}, strict=True)
+
+
+def test_envelope_keys_are_the_envelope_reserved_keys():
+    args = {**{key: 1 for key in RESERVED_KEYS}, "cmd": "grasp", "actor": "a", "object": "c"}
+    assert parse_command("grasp", args, strict=True) == Grasp("a", "c")
+
+
+def test_default_height_is_the_models():
+    # protocol cannot import kinematics: the wire default is pinned to the model's here
+    assert DEFAULT_HEIGHT == anthropometry.DEFAULT_HEIGHT
+    assert parse_command("add_actor", {"name": "a"}).height == anthropometry.DEFAULT_HEIGHT
+
+
+def test_each_field_is_declared_once():
+    # FIELDS come from the dataclass fields: same attributes, same order, same defaults
+    for cls in COMMANDS.values():
+        attrs = dataclasses.fields(cls)
+        assert [f.attr for f in cls.FIELDS] == [a.name for a in attrs]
+        for f, a in zip(cls.FIELDS, attrs):
+            assert f.required == (a.default is dataclasses.MISSING)
+            assert f.required or f.default == a.default
+            assert f.doc
 
 
 def test_null_counts_as_absent():

@@ -117,3 +117,35 @@ def test_model_pose_is_row_major_f4():
     wire = samples.model(base=base).to_wire()
     assert wire["base"] == struct.pack("<16f", *range(16))  # row by row
     assert wire["dof_limits"] == struct.pack("<6f", 0, 145, -70, 80, -20, 30)
+
+
+def f8(x: float) -> bytes:
+    return b"\xcb" + struct.pack(">d", x)
+
+
+def test_model_with_its_kinematic_tree_golden_bytes():
+    # The tree keys (optional, docs/protocol.md) follow the nine base keys, in this order.
+    eye = struct.pack("<16f", *np.eye(4).ravel())
+    model = protocol.Model(
+        "ann", ["a"], [[-10.0, 20.0]], ["j"], [-1], [], [], 1.75, np.eye(4),
+        joint_offsets=[[0.0, 0.5, 1.0]], joint_axes=[[0.0, 0.0, 1.0]], joint_rotations=np.eye(3)[None],
+        joint_dof=[0], sensor_offsets=np.zeros((0, 3)), sensor_radii=np.zeros(0),
+        volumes=[protocol.BodyVolume("head", "sphere", {"radius": 0.25}, 0, np.eye(4))], hand_length=0.5)
+    expected_payload = b"".join([
+        b"\xde\x00\x13",  # map16, 19 entries
+        s("v"), b"\x01", s("type"), s("model"), s("actor"), s("ann"),
+        s("dof_names"), b"\x91" + s("a"), s("dof_limits"), bin8(struct.pack("<2f", -10, 20)),
+        s("joint_names"), b"\x91" + s("j"), s("joint_parents"), b"\x91\xff",
+        s("sensor_names"), b"\x90", s("sensor_joint"), b"\x90",
+        s("height"), f8(1.75), s("base"), bin8(eye),
+        s("joint_offsets"), bin8(struct.pack("<3f", 0, 0.5, 1)),
+        s("joint_axes"), bin8(struct.pack("<3f", 0, 0, 1)),
+        s("joint_rotations"), bin8(struct.pack("<9f", *np.eye(3).ravel())),
+        s("joint_dof"), b"\x91\x00",
+        s("sensor_offsets"), b"\xc4\x00", s("sensor_radii"), b"\xc4\x00",
+        s("volumes"), b"\x91\x85", s("name"), s("head"), s("shape"), s("sphere"),
+        s("params"), b"\x81" + s("radius") + f8(0.25), s("joint"), b"\x00", s("pose"), bin8(eye),
+        s("hand_length"), f8(0.5),
+    ])
+    assert protocol.encode(model) == [b"model/ann", expected_payload]
+    assert protocol.decode([b"model/ann", expected_payload]) == model

@@ -13,7 +13,7 @@ import pytest
 import zmq
 
 from prehension import protocol
-from tests.conftest import CommandClient, free_ports as _ports, start_cli as _start, stop_process as _stop
+from tests.support.processes import CommandClient, free_ports as _ports, start_cli as _start, stop_process as _stop
 
 pytestmark = pytest.mark.e2e
 

@@ -11,7 +11,9 @@ import pytest
 import zmq
 
 from prehension import protocol
-from prehension.server.service import POSTURE_EVERY_S, MotionServer
+from prehension.server.engine import POSTURE_EVERY_S
+from prehension.server.service import MotionServer
+from prehension.server.warm_up import warm_up
 
 
 def _recv_all(sub, seconds=0.5):
@@ -147,7 +149,7 @@ def test_frames_of_several_gloves_read_at_once_go_out_together_in_order():
         srv._send_frames = lambda topic, payload: (order.append("send"), send(topic, payload))
         srv._drain_gloves()
         assert order == ["frame", "frame", "send", "send"]  # both handled, then both sent
-        assert srv._outbox is None and srv._outbox_captures == []
+        assert srv.engine.outbox == [] and srv.engine.captures == []
         assert srv.counts["postures_out"] - before_out == 2
         assert len(srv.latency_ns) - before_lat == 2
         got = [m for m in _recv_all(sub) if m.source is not None]
@@ -179,7 +181,7 @@ def test_warm_up_compiles_every_kernel_a_real_glove_frame_runs():
     from prehension.server.live.mapping import GloveMapping
     from prehension.server.scene import Scene
 
-    MotionServer.warm_up()
+    warm_up()
     kernels = [k for m in (fk_kernel, hand_kernel, ik_kernel, live_kernel, primitive_kernel)
                for k in vars(m).values() if isinstance(k, CPUDispatcher)]
     before = {k.__name__: len(k.signatures) for k in kernels}

@@ -24,7 +24,7 @@ from prehension import protocol
 from prehension.server import snapshot as sn
 from prehension.protocol.commands import parse_command
 from prehension.server.scene import Scene, SceneError
-from tests.conftest import ROOT, cli_env, free_ports as _ports
+from tests.support.processes import ROOT, cli_env, free_ports as _ports
 from zmq.utils.monitor import recv_monitor_message
 
 

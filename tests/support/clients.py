@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from prehension import protocol
-from prehension.protocol.recording import RecordingWriter
 from prehension.kinematics.fk import forward_kinematics, sensor_spheres
 from prehension.kinematics.model import build_model
+from prehension.kinematics.wire import model_message
+from prehension.protocol.recording import RecordingWriter
 
 T0_NS = 1_700_000_000_000_000_000
 
@@ -25,12 +26,6 @@ def base_pose(position=(0.0, 0.0, 0.0), yaw_deg: float = 0.0) -> np.ndarray:
     pose[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
     pose[:3, 3] = position
     return pose
-
-
-def model_message(actor: str, model, base: np.ndarray) -> protocol.Model:
-    return protocol.Model(actor, model.dof_names, model.dof_limits, model.joint_names,
-                          [int(p) for p in model.joint_parent], model.sensor_names,
-                          [int(j) for j in model.sensor_joint], model.height, base)
 
 
 def posture_message(actor: str, model, base: np.ndarray, q: np.ndarray, seq: int, t_ns: int,

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from tests.conftest import ROOT, cli_env
+from tests.support.processes import ROOT, cli_env
 
 
 def align(got: Sequence[Any], sent: Sequence[Any], same: Callable[[Any, Any], bool]) -> int | None:

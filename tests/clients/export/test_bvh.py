@@ -193,9 +193,10 @@ def test_channels_follow_the_axis_table(recorded):
 
 
 def test_custom_hand_length_offsets_come_from_the_recording(tmp_path):
-    """The model message has no hand length: offsets are measured, not rebuilt."""
+    """A hand length that is not the default proportion: the skeleton fits the recording."""
     from prehension.protocol.recording import RecordingWriter
-    from tests.support.clients import base_pose, model_message, motion, posture_message
+    from prehension.kinematics.wire import model_message
+    from tests.support.clients import base_pose, motion, posture_message
 
     model = build_model(1.75, hand_length=0.22)
     base = base_pose((0.3, 0.0, 0.0), 20)
@@ -223,3 +224,52 @@ def test_euler_zxy_inverts_the_product():
 def test_unknown_actor(recorded):
     with pytest.raises(ExportError, match="unknown actor 'zed'"):
         bvh_text(recorded[0], "zed")
+
+
+def _arm_message(tree: bool = True):
+    """A two-DOF arm no version of build_model makes: shoulder (flexion about -Y),
+    elbow (about -Y, with a fixed quarter turn about Z), and a hand site."""
+    from prehension import protocol
+
+    base = np.eye(4)
+    base[:3, 3] = [0.2, -0.1, 0.0]
+    quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    extra = dict(joint_offsets=[[0, -0.2, 1.4], [0, 0, -0.3], [0, 0, -0.25]],
+                 joint_axes=[[0, -1, 0], [0, -1, 0], [0, 0, 0]],
+                 joint_rotations=np.stack([np.eye(3), quarter, np.eye(3)]), joint_dof=[0, 1, -1],
+                 sensor_offsets=[[0, 0, 0]], sensor_radii=[0.02], volumes=[], hand_length=0.2)
+    return protocol.Model("arm", ["shoulder_flexion", "elbow_flexion"], [[-50, 180], [0, 145]],
+                          ["shoulder", "elbow", "hand"], [-1, 0, 1], ["hand"], [2], 1.7, base,
+                          **(extra if tree else {}))
+
+
+def test_a_recording_carries_its_own_skeleton(tmp_path):
+    """The model message's tree is the skeleton: no server model of the same version
+    needed, and an old recording without a tree of an unknown layout is refused."""
+    from prehension.kinematics.wire import actor_model
+    from prehension.protocol.recording import RecordingWriter
+    from tests.support.clients import posture_message
+
+    for tree in (True, False):
+        msg = _arm_message(tree)
+        arm = actor_model(_arm_message())
+        q = np.array([[10.0 * i, 20.0 + 15.0 * i] for i in range(6)])
+        path = tmp_path / f"arm{tree}.rec"
+        with RecordingWriter(path) as w:
+            w.write_message(msg)
+            for i in range(len(q)):
+                w.write_message(posture_message("arm", arm, np.asarray(msg.base, float), q[i], i,
+                                                10**18 + i * 10**7))
+        timeline = load_timeline(path)
+        if not tree:
+            with pytest.raises(ExportError, match="older server version"):
+                bvh_text(timeline, "arm")
+            continue
+        text, summary = bvh_text(timeline, "arm")
+        nodes, _, rows = parse_bvh(text)
+        assert [n["name"] for n in nodes] == ["body", "shoulder", "elbow", "elbow/end"]
+        assert summary["joints"] == 3
+        for i, row in enumerate(rows):
+            world = bvh_fk(nodes, row)[0] @ C  # BVH frame back to the world
+            posture = timeline.posture_at("arm", timeline.span()[0] + i * 10**7)
+            assert np.abs(world[1:] - posture.joints).max() < 2e-5

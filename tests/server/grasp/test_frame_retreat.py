@@ -10,7 +10,8 @@ import trimesh
 from prehension.server.grasp import frame as gf
 from prehension.kinematics.model import build_model
 from prehension.objects import make_object
-from prehension.server.sensors.proximity import bounding_object, sphere_query
+from prehension.objects.bounds import bounding_object
+from prehension.server.sensors.proximity import sphere_query
 from prehension.kinematics.spatial import rpy_to_matrix
 
 

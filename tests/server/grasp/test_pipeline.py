@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from prehension.server.grasp.pipeline import grasp
 from prehension.kinematics.model import build_model
 from prehension.objects import make_object
+from prehension.server.grasp.pipeline import grasp
 from prehension.server.sensors.closing import PENETRATION_TOLERANCE
 
 
@@ -157,3 +157,28 @@ def test_no_posture_opens_8_cm_between_the_thumb_pad_and_the_side_of_the_index(m
         if ok.any():
             largest = max(largest, float(gap.min(axis=(1, 2))[ok].max()))
     assert 0.06 < largest < 0.08, largest
+
+
+def test_the_steps_are_the_grasp(model):
+    """decide → plan → close → contacts → assess, called one by one as the scene's grasp
+    job calls them, give what grasp() gives."""
+    from prehension.server.grasp import pipeline
+    from prehension.server.grasp.frame import FrameSearch
+    from prehension.server.grasp.quality import DEFAULT_MU
+
+    obj = make_object("sphere", {"radius": 0.02}, at(*ONE))
+    whole = grasp(model, obj, strategy="tripod")
+    decision = pipeline.decide_grasp(model, obj, None, "tripod")
+    assert decision.strategy == "tripod" and "asked for" in decision.reason
+    q = model.rest_posture()
+    frames = pipeline.plan(FrameSearch(model, np.eye(4)), obj, decision, q)
+    assert pipeline.reachable(frames)
+    posture = pipeline.at_frames(model, frames, q)
+    closing = pipeline.close(model, np.eye(4), decision.strategy, posture, [f.side for f in frames], [obj], ["object"])
+    contacts = pipeline.object_contacts(closing, "object")
+    hard, soft = pipeline.assess(contacts, obj, mu=DEFAULT_MU)
+    assert len(contacts) == len(whole.object_contacts())
+    assert hard.epsilon == pytest.approx(whole.quality.epsilon)
+    assert soft.epsilon == pytest.approx(whole.quality_soft.epsilon)
+    assert pipeline.assess(contacts, obj, hard=False)[0] is None
+    assert pipeline.assess([], obj) == (None, None)

@@ -1,5 +1,6 @@
 """The batched live finger blocking gives exactly the postures of the finger-by-finger
-bisection it replaced (kept here as the reference)."""
+bisection it replaced (tests/support/reference/fingers.py), and the compiled glove
+frame the step-by-step path's (the kernel's own equivalence: tests/server/kernels/test_live.py)."""
 
 from __future__ import annotations
 
@@ -7,62 +8,11 @@ import numpy as np
 import pytest
 
 from prehension.protocol.commands import parse_command
-from prehension.kinematics.model import FINGER_NAMES, HAND_DOFS, PREFIX
-from prehension.server.scene import Scene
 from prehension.server.live import fingers as live
-from prehension.server.sensors.closing import hand_kinematics, hand_sensor_centres
-
-
-def reference_blocked_fingers(a, side, q_goal, obstacles, spheres):
-    """The original one-finger-at-a-time bisection (returns the posture, no refresh)."""
-    hk = hand_kinematics(a.model, side)
-    wrist_R, wrist_p = a.frames.rotations[hk.wrist], a.frames.positions[hk.wrist]
-    names = [a.model.sensor_names[i] for i in hk.sensors]
-    prefix = PREFIX[side]
-    q0 = a.q.copy()
-    q = q0.copy()
-    for finger in ("thumb",) + FINGER_NAMES + ("palm",):
-        if finger == "palm":
-            dofs = [a.model.dof(prefix + "metacarpus")]
-            own = np.array([i for i, n in enumerate(names) if not any(
-                n.startswith(prefix + f + "_") for f in ("thumb",) + FINGER_NAMES)])
-        else:
-            dofs = [a.model.dof(prefix + d) for d in HAND_DOFS if d.startswith(finger + "_")]
-            own = np.array([i for i, n in enumerate(names) if n.startswith(f"{prefix}{finger}_")])
-        dofs = np.array(dofs)
-        if np.allclose(q0[dofs], q_goal[dofs]):
-            continue
-        fractions = np.linspace(0.0, 1.0, 9)
-
-        def free(fr):
-            trial = np.repeat(q[None], len(fr), axis=0)
-            trial[:, dofs] = q0[dofs] + fr[:, None] * (q_goal[dofs] - q0[dofs])
-            c = hand_sensor_centres(hk, trial, wrist_R, wrist_p)[:, own]
-            r = hk.sensor_radius[own]
-            ok = np.ones(len(fr), bool)
-            flat = c.reshape(-1, 3)
-            for o in obstacles:
-                d = o.query(flat).distance.reshape(len(fr), -1) - r
-                ok &= np.all(d >= -live.BLOCK_TOLERANCE, axis=1)
-            if len(spheres):
-                d = np.linalg.norm(c[:, :, None, :] - spheres[None, None, :, :3], axis=-1) - r[None, :, None] \
-                    - spheres[None, None, :, 3]
-                ok &= np.all(d >= -live.BLOCK_TOLERANCE, axis=(1, 2))
-            return ok
-
-        ok = free(fractions)
-        if ok.all():
-            q[dofs] = q_goal[dofs]
-            continue
-        k = int(np.argmin(ok))
-        if k == 0:
-            continue
-        lo, hi = fractions[k - 1], fractions[k]
-        sub = lo + (hi - lo) * np.linspace(0.0, 1.0, 9)
-        ok2 = free(sub)
-        best = sub[int(np.flatnonzero(ok2)[-1])] if ok2.any() else lo
-        q[dofs] = q0[dofs] + best * (q_goal[dofs] - q0[dofs])
-    return q
+from prehension.server.scene import Scene
+from prehension.server.sensors.hand import hand_kinematics
+from prehension.server.sensors.proximity import sdf_spec
+from tests.support.reference.fingers import reference_blocked_fingers
 
 
 def _random_hand_goal(a, rng):
@@ -74,28 +24,9 @@ def _random_hand_goal(a, rng):
     return a.model.clamp(a.model.apply_couplings(q_goal))
 
 
-def _compiled_blocked_fingers(a, side, q_goal, obstacles, spheres):
-    """live_kernel.block_groups (the search inside live_step) on the same inputs."""
-    from prehension.server.kernels import live as live_kernel
-    from prehension.server.kernels.primitives import primitive_spec
-
-    hk = hand_kinematics(a.model, side)
-    t = live.group_tables(a.model, side)
-    specs = [primitive_spec(o) for o in obstacles]
-    q, _ = live_kernel.block_groups(
-        hk.parent, hk.offsets, hk.axes, hk.dof, hk.sensor_joint, hk.sensor_offset, hk.sensor_radius,
-        a.frames.rotations[hk.wrist], a.frames.positions[hk.wrist], a.q.copy(), q_goal,
-        t.dofs, t.dofs_ptr, t.own, t.own_ptr, t.chain, t.chain_ptr,
-        np.array([k for k, _, _ in specs], np.int64), np.array([p for _, p, _ in specs]),
-        np.array([pose for _, _, pose in specs]), np.ascontiguousarray(spheres, float).reshape(-1, 4),
-        live.BLOCK_TOLERANCE, live._FRACTIONS)
-    a.q = q
-    a.refresh()
-
-
-@pytest.mark.parametrize("compiled", [False, True])
-@pytest.mark.parametrize("seed", range(12))
-def test_batched_blocking_equals_finger_by_finger(seed, compiled):
+def blocking_case(seed):
+    """A scene with a primitive (and static spheres every third seed) where the right
+    hand closes, and a random hand goal: (actor, q_goal, obstacles, spheres)."""
     rng = np.random.default_rng(seed)
     s = Scene(quality=False)
     s.apply(parse_command("add_actor", {"name": "alice"}))
@@ -111,8 +42,14 @@ def test_batched_blocking_equals_finger_by_finger(seed, compiled):
     q_goal = _random_hand_goal(a, rng)
     obstacles = [s.get_object("thing")]
     spheres = rng.uniform(-0.02, 0.02, (3, 4)) + np.append(centre, 0.03) if seed % 3 == 0 else np.zeros((0, 4))
+    return a, q_goal, obstacles, spheres
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_batched_blocking_equals_finger_by_finger(seed):
+    a, q_goal, obstacles, spheres = blocking_case(seed)
     expected = reference_blocked_fingers(a, "right", q_goal, obstacles, spheres)
-    (_compiled_blocked_fingers if compiled else live.blocked_fingers)(a, "right", q_goal, obstacles, spheres)
+    live.blocked_fingers(a, "right", q_goal, obstacles, spheres)
     np.testing.assert_array_equal(a.q, expected)
 
 
@@ -144,9 +81,7 @@ def test_mesh_obstacles_take_the_numpy_path_with_the_same_answers(seed):
                                                     "faces": ball.faces.tolist()},
                                          "position": centre.tolist()}))
     obstacles = [s.get_object("thing")]
-    from prehension.server.kernels.primitives import primitive_spec
-
-    assert primitive_spec(obstacles[0]) is None
+    assert sdf_spec(obstacles[0]) is None
     q_goal = _random_hand_goal(a, rng)
     expected = reference_blocked_fingers(a, "right", q_goal, obstacles, np.zeros((0, 4)))
     live.blocked_fingers(a, "right", q_goal, obstacles, np.zeros((0, 4)))
@@ -154,46 +89,17 @@ def test_mesh_obstacles_take_the_numpy_path_with_the_same_answers(seed):
     assert not np.array_equal(expected, q_goal), "the mesh should block some finger"
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_compiled_touching_equals_the_numpy_gaps(seed):
-    rng = np.random.default_rng(200 + seed)
-    s = Scene(quality=False)
-    s.apply(parse_command("add_actor", {"name": "alice"}))
-    a = s.actors["alice"]
-    hc = a.hand_center("right")
-    centre = hc[:3, 3] + hc[:3, 2] * rng.uniform(0.0, 0.03)
-    s.apply(parse_command("add_object", {"name": "thing", "shape": "sphere", "params": {"radius": 0.03},
-                                         "position": centre.tolist()}))
-    obstacles = [s.get_object("thing")]
-    spheres = rng.uniform(-0.05, 0.05, (4, 4)) + np.append(centre, 0.03)
-    idx = live.side_sensor_index(a.model, "right")
-    idx = idx[a.contact_mask[idx]]
-    sp = a.spheres[idx]
-    gap = np.minimum(obstacles[0].query(sp[:, :3]).distance - sp[:, 3],
-                     (np.linalg.norm(sp[:, None, :3] - spheres[None, :, :3], axis=-1)
-                      - sp[:, None, 3] - spheres[None, :, 3]).min(axis=1))
-    expected = idx[gap <= live.TOUCH_DISTANCE]
-    from prehension.server.kernels import live as live_kernel
-    from prehension.server.kernels.primitives import primitive_spec
-
-    kind, prm, pose = primitive_spec(obstacles[0])
-    gaps = live_kernel.sensor_gaps(np.ascontiguousarray(sp[:, :3]), np.ascontiguousarray(sp[:, 3]),
-                                   np.array([kind]), prm[None], pose[None], spheres)
-    np.testing.assert_array_equal(idx[gaps <= live.TOUCH_DISTANCE], expected)
-    np.testing.assert_array_equal(live.touching(a, "right", obstacles, spheres), expected)
-
-
 def _reference_drive(s, name, side, target_world, flexion):
     """drive_hand as separate steps (ArmIK.track, refresh, the world cull, the finger
     search, touching): what the compiled live_step must equal."""
-    from prehension.server.scene.core import _HAND_DOF_INDEX
+    from prehension.server.scene.live_hold import HAND_DOF_INDEX
 
     a = s.actors[name]
     hand = a.hands[side]
     hand_dofs = a.model.hand_dofs(side)
     goal = a.q[hand_dofs]
     for dof, value in flexion.items():
-        goal[_HAND_DOF_INDEX[dof]] = value
+        goal[HAND_DOF_INDEX[dof]] = value
     r = a.ik[side].track(a.base_inverse @ target_world, a.q)
     arm = a.model.arm_dofs(side)
     a.q[arm] = r.posture[arm]

@@ -12,7 +12,7 @@ import pytest
 import zmq
 
 from prehension import protocol
-from tests.conftest import ROOT, CommandClient as Client, cli_env, free_ports
+from tests.support.processes import ROOT, CommandClient as Client, cli_env, free_ports
 
 pytestmark = pytest.mark.e2e
 

@@ -141,7 +141,8 @@ def test_body_part_is_an_object_that_follows_its_owner():
     head = s.get_object("bob.head")
     assert head.shape == "mesh"
     bob = s.actors["bob"]
-    np.testing.assert_allclose(head.pose[:3, 3], bob.volume_pose[[v.name for v in bob.model.volumes].index("head")][:3, 3])
+    head_volume = [v.name for v in bob.model.volumes].index("head")
+    np.testing.assert_allclose(head.pose[:3, 3], bob.volume_pose[head_volume][:3, 3])
     run(s, 1.2)
     assert [e.kind for e in s.events] == ["grasp_started", "grasped"]
     assert s.max_penetration()[0] <= 1e-3
@@ -298,3 +299,12 @@ def test_scene_message_reuses_unchanged_objects_and_tracks_changes():
     assert protocol.encode(got) == protocol.encode(expected)
     assert [o.name for o in got.objects] == ["o1", "o2"] and got.objects[1].held_by == "alice"
     np.testing.assert_allclose(got.objects[0].pose[:3, 3], [0.5, 0.0, 1.1], atol=1e-6)
+
+
+def test_add_event_logs_and_queues_plain_details(scene):
+    scene.drain_events()
+    scene.add_event("error", {"code": "busy", "where": ("f.toml", np.int64(3)), "cmd": None})
+    (event,) = scene.drain_events()
+    assert event.kind == "error" and scene.events[-1].kind == "error"
+    assert scene.events[-1].details == {"code": "busy", "where": ["f.toml", 3]}
+    assert type(scene.events[-1].details["where"][1]) is int

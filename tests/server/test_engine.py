@@ -1,0 +1,178 @@
+"""The service's pure core (server/engine.py) without sockets: glove sessions, deferred
+replies, staleness, run_scenario, stats. ``now`` and ``t_ns`` are given, never read.
+Bounds are docs/server.md's: a glove silent for 0.5 s is stale; a ``grasp`` with
+``wait`` is answered ``unreachable`` when the hand does not hold ``duration`` + 30 s
+after the request."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from prehension import protocol
+from prehension.protocol.fields import thaw
+from prehension.server.engine import Engine
+
+T0 = 1000.0  # monotonic seconds at the engine's start
+T_NS = 1_700_000_000_000_000_000
+BALL = {"name": "ball", "shape": "sphere", "params": {"radius": 0.03},
+        "pose": [[1, 0, 0, 0.4], [0, 1, 0, -0.18], [0, 0, 1, 1.0], [0, 0, 0, 1]]}
+
+
+@pytest.fixture
+def engine():
+    connected = []
+    e = Engine(now=T0, t_ns=T_NS, connect_glove=lambda name, endpoint: connected.append((name, endpoint)))
+    e.connected = connected
+    ok(e, "add_actor", name="ann")
+    return e
+
+
+def call(e: Engine, cmd: str, now: float = T0, reply_to=b"client", **args) -> protocol.Reply | None:
+    return e.handle(protocol.Request(1, cmd, args), reply_to, now, T_NS)
+
+
+def ok(e: Engine, cmd: str, **args) -> dict:
+    r = call(e, cmd, **args)
+    assert r is not None and r.ok, r
+    return thaw(r.result)  # a reply's maps and lists are read-only: plain ones compare simply
+
+
+def frame(glove: str, seq: int, session: str = "s1", values=None) -> protocol.Hand:
+    """A Hand as the service gets it (through the wire: read-only float32 values)."""
+    if values is None:
+        values = np.zeros(16, np.float32)
+        values[10:13] = (0.35, -0.2, 1.0)
+    return protocol.decode(protocol.encode(protocol.Hand(glove, session, seq, T_NS, T_NS, True, values)))
+
+
+def published(e: Engine) -> list:
+    out = [protocol.decode(list(m)) for m in e.outbox]
+    e.outbox.clear()
+    e.captures.clear()
+    return out
+
+
+def events(e: Engine, kind: str) -> list:
+    return [m for m in published(e) if isinstance(m, protocol.Event) and m.kind == kind]
+
+
+def test_duplicate_and_out_of_order_frames_are_dropped_and_counted(engine):
+    ok(engine, "attach_glove", actor="ann", side="right", glove="g0", endpoint="tcp://127.0.0.1:9")
+    assert engine.connected == [("g0", "tcp://127.0.0.1:9")]
+    for i, seq in enumerate((0, 1, 1, 0, 2)):
+        engine.glove_frame(frame("g0", seq), T0 + 0.01 * i, T_NS)
+    sources = [m.source.seq for m in published(engine) if isinstance(m, protocol.Posture) and m.source]
+    assert sources == [0, 1, 2]
+    assert engine.drops["glove_out_of_order"] == 2
+    assert engine.stats(T0)["gloves"]["g0"]["frames"] == 3
+
+
+def test_a_new_session_starts_the_glove_afresh(engine):
+    engine.glove_frame(frame("g0", 5, "s1"), T0, T_NS)
+    engine.glove_frame(frame("g0", 0, "s2"), T0 + 0.01, T_NS)  # the daemon restarted
+    assert engine.drops["glove_out_of_order"] == 0
+    engine.tick(1 / 60, T0 + 0.02, T_NS)
+    assert [e.details["session"] for e in events(engine, "glove_connected")] == ["s1", "s2"]
+
+
+def test_detach_glove(engine):
+    ok(engine, "attach_glove", actor="ann", side="right", glove="g0", endpoint="tcp://127.0.0.1:9")
+    assert ok(engine, "detach_glove", actor="ann") == {"detached": ["g0"]}
+    assert ok(engine, "describe")["gloves"]["g0"]["attached"] is None
+    engine.glove_frame(frame("g0", 0), T0, T_NS)
+    assert published(engine) == [] and engine.captures == []  # heard, but drives nothing
+    r = call(engine, "detach_glove", actor="bob")
+    assert not r.ok and r.error.code == "unknown_actor"
+
+
+def test_a_second_glove_on_a_hand_detaches_the_first(engine):
+    ok(engine, "attach_glove", actor="ann", side="right", glove="g0", endpoint="tcp://127.0.0.1:9")
+    ok(engine, "attach_glove", actor="ann", side="right", glove="g1", endpoint="tcp://127.0.0.1:10",
+       fl3_per_fl2=0.5)
+    gloves = ok(engine, "describe")["gloves"]
+    assert gloves["g0"]["attached"] is None
+    assert gloves["g1"]["attached"] == ["ann", "right"] and gloves["g1"]["fl3_per_fl2"] == 0.5
+    engine.glove_frame(frame("g0", 0), T0, T_NS)
+    engine.glove_frame(frame("g1", 0), T0, T_NS)
+    assert [m.source.glove for m in published(engine) if isinstance(m, protocol.Posture)] == ["g1"]
+
+
+def test_attach_an_unknown_glove_without_endpoint_is_a_bad_request(engine):
+    r = call(engine, "attach_glove", actor="ann", side="right", glove="g9")
+    assert not r.ok and r.error.code == "bad_request" and "g9" in r.error.message
+    assert engine.counts["error_bad_request"] == 1
+
+
+def test_a_silent_glove_is_stale_after_half_a_second(engine):
+    engine.glove_frame(frame("g0", 0), T0, T_NS)
+    engine.tick(1 / 60, T0 + 0.45, T_NS)
+    assert events(engine, "glove_stale") == []
+    engine.tick(1 / 60, T0 + 0.55, T_NS)
+    stale = events(engine, "glove_stale")
+    assert [e.details["glove"] for e in stale] == ["g0"] and stale[0].details["silent_s"] == pytest.approx(0.55)
+    engine.tick(1 / 60, T0 + 0.6, T_NS)
+    assert events(engine, "glove_stale") == []  # once, not at every tick
+    engine.glove_frame(frame("g0", 1), T0 + 0.7, T_NS)
+    assert ok(engine, "describe")["gloves"]["g0"]["stale"] is False
+
+
+def test_grasp_wait_that_fails_is_answered(engine):
+    ok(engine, "add_object", **BALL)
+    assert call(engine, "grasp", reply_to=b"w1", actor="ann", object="ball", duration=0.6, wait=True) is None
+    ok(engine, "remove_object", name="ball")
+    now = T0
+    for _ in range(120):
+        now += 1 / 60
+        engine.tick(1 / 60, now, T_NS)
+        if engine.replies:
+            break
+    [(reply_to, reply)] = engine.replies
+    assert reply_to == b"w1" and not reply.ok and reply.error.code == "unreachable"
+    assert engine.waits == []
+
+
+def test_grasp_wait_that_times_out_is_answered(engine):
+    ok(engine, "add_object", **BALL)
+    assert call(engine, "grasp", reply_to=b"w1", actor="ann", object="ball", duration=0.6, wait=True) is None
+    engine.tick(1e-3, T0 + 0.6 + 29.0, T_NS)  # the reach is still under way: scene time barely moved
+    assert engine.replies == []
+    engine.tick(1e-3, T0 + 0.6 + 31.0, T_NS)
+    [(reply_to, reply)] = engine.replies
+    assert reply_to == b"w1" and reply.error.code == "unreachable"
+
+
+def test_grasp_wait_that_holds_is_answered_with_the_grasp(engine):
+    ok(engine, "add_object", **BALL)
+    assert call(engine, "grasp", reply_to=b"w1", actor="ann", object="ball", duration=0.6, wait=True) is None
+    now = T0
+    while not engine.replies and now < T0 + 5:
+        now += 1 / 60
+        engine.tick(1 / 60, now, T_NS)
+    [(reply_to, reply)] = engine.replies
+    assert reply_to == b"w1" and reply.ok and reply.result["held"] and reply.result["grasp"]["object"] == "ball"
+
+
+def test_run_scenario_with_a_bad_file_names_file_and_line(engine):
+    text = '[[actors]]\nname = "bob"\n\n[[timeline]]\nat = 1.0\ncmd = "grasp"\nactor = "bob"\nobject = "bat"\n'
+    r = call(engine, "run_scenario", scenario=text, filename="demo.toml")
+    assert not r.ok and r.error.code == "bad_request"
+    assert "demo.toml:" in r.error.message and "not a valid scenario" in r.error.message
+    line = r.error.message.split("demo.toml:")[1].split(":")[0]
+    assert line.isdigit() and 4 <= int(line) <= 8
+    assert ok(engine, "describe")["actors"] == ["ann"]  # nothing of it was applied
+
+
+def test_stats_count_ticks_postures_and_errors(engine):
+    ok(engine, "attach_glove", actor="ann", side="right", glove="g0", endpoint="tcp://127.0.0.1:9")
+    for k in range(3):
+        engine.glove_frame(frame("g0", k), T0 + 0.01 * k, T_NS)
+    for k in range(4):
+        engine.tick(1 / 60, T0 + 0.1 + k / 60, T_NS)
+    call(engine, "grasp", actor="bob", object="ball")
+    s = ok(engine, "stats")
+    assert s["ticks"] == 4 and s["rate_hz"] == 60.0
+    assert s["postures_out"] >= 3  # the glove's three, and the ticks' first
+    assert s["gloves"] == {"g0": {"frames": 3, "stale": False, "attached": ["ann", "right"]}}
+    assert s["drops_total"] == 0 and s["snapshot"] is None
+    assert engine.counts["error_unknown_actor"] == 1

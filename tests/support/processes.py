@@ -1,0 +1,87 @@
+"""Real processes and sockets for the tests that cross a process boundary.
+
+``run_cli`` (a fixture in tests/conftest.py) and :func:`start_cli` run
+``python -m prehension ...`` as a real process: exactly what a user runs, from the
+installed package (an editable install in a checkout).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cli_env() -> dict[str, str]:
+    """The environment of a CLI process: ours (the package comes from the install)."""
+    return dict(os.environ)
+
+
+class CliResult:
+    def __init__(self, proc: subprocess.CompletedProcess[str]):
+        self.returncode = proc.returncode
+        self.stdout = proc.stdout
+        self.stderr = proc.stderr
+
+    def json(self) -> Any:
+        return json.loads(self.stdout)
+
+
+def free_ports(n: int) -> list[int]:
+    """n TCP ports on 127.0.0.1 that were free a moment ago (all held open while choosing)."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for sock in socks:
+            sock.bind(("127.0.0.1", 0))
+        return [sock.getsockname()[1] for sock in socks]
+    finally:
+        for sock in socks:
+            sock.close()
+
+
+class CommandClient:
+    """A REQ client of the motion server's command socket (real ZeroMQ, bounded waits)."""
+
+    def __init__(self, ctx, endpoint: str, timeout_ms: int = 30000):
+        import zmq
+
+        self.sock = ctx.socket(zmq.REQ)
+        self.sock.setsockopt(zmq.RCVTIMEO, timeout_ms)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.connect(endpoint)
+        self.n = 0
+
+    def call(self, cmd: str, **args):
+        from prehension import protocol
+
+        self.n += 1
+        self.sock.send(protocol.encode_request(protocol.Request(self.n, cmd, args)))
+        reply = protocol.decode_reply(self.sock.recv())
+        assert reply.id == self.n
+        return reply
+
+
+def start_cli(*args: str, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE) -> subprocess.Popen:
+    """Start ``python -m prehension ARGS`` as a real background process."""
+    return subprocess.Popen([sys.executable, "-m", "prehension", *map(str, args)], env=cli_env(), cwd=ROOT,
+                            stdout=stdout, stderr=stderr, text=True)
+
+
+def stop_process(proc: subprocess.Popen, timeout: float = 10) -> str:
+    """SIGTERM, then SIGKILL after ``timeout`` s; returns what it wrote to a piped stderr."""
+    import signal
+
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+    return proc.stderr.read() if proc.stderr is not None and not proc.stderr.closed else ""
