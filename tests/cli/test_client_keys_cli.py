@@ -18,7 +18,8 @@ import pytest
 from prehension import protocol
 from prehension.protocol.recording import read_recording
 from tests.support.processes import ROOT, cli_env
-from tests.support.processes import free_ports as _ports, stop_process as _stop
+from tests.support.processes import free_ports as _ports
+from tests.support.processes import stop_process as _stop
 
 pytestmark = pytest.mark.e2e
 

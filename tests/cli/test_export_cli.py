@@ -9,8 +9,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from tests.support.clients import write_recording
 from tests.clients.export.test_bvh import parse_bvh
+from tests.support.clients import write_recording
 
 ACTORS = (("ann", (0.0, 0.0, 0.0), 0.0, 1.75), ("bob", (1.2, 0.4, 0.0), 150.0, 1.6))
 

@@ -12,7 +12,9 @@ import zmq
 from prehension import protocol
 from prehension.transport.security import curve_client, load_keys
 from tests.support.processes import ROOT, cli_env
-from tests.support.processes import free_ports as _ports, start_cli as _start, stop_process as _stop
+from tests.support.processes import free_ports as _ports
+from tests.support.processes import start_cli as _start
+from tests.support.processes import stop_process as _stop
 
 pytestmark = pytest.mark.e2e
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import base64
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,10 +12,9 @@ import pytest
 from prehension import protocol
 from prehension.clients.web import state as web_state
 from prehension.clients.web.gateway import parse_http_address
-from prehension.transport.security import is_loopback
 from prehension.clients.web.state import ClientSlots, LatestState, WebError, browser_json
 from prehension.clients.web.synthetic import SyntheticStream, yaw_pose
-from tests.support.processes import ROOT, cli_env
+from prehension.transport.security import is_loopback
 
 
 @pytest.fixture(scope="module")

@@ -8,13 +8,12 @@ import numpy as np
 import pytest
 
 from prehension import protocol
-from prehension.glove_daemon import GloveDaemonError
 from prehension.glove_daemon import profiles
 from prehension.glove_daemon.calibration import PalmSample, default_calibration
 from prehension.glove_daemon.daemon import GloveDaemon
-from prehension.protocol.recording import RecordingWriter, read_recording
 from prehension.glove_daemon.drivers import Reading, open_driver
 from prehension.glove_daemon.spec import parse_spec
+from prehension.protocol.recording import RecordingWriter, read_recording
 
 
 def make(tracker: bool = False, record=None):

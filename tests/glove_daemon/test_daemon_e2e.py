@@ -22,8 +22,8 @@ from prehension.glove_daemon import device_bytes
 from prehension.glove_daemon.drivers import hand_frames
 from prehension.glove_daemon.emulators import make_emulator
 from prehension.glove_daemon.scripted import reach_grasp_release
-from tests.support.processes import ROOT, cli_env
 from tests.support.devices import Daemon, Subscriber, align
+from tests.support.processes import ROOT, cli_env
 
 pytestmark = pytest.mark.e2e
 

@@ -9,9 +9,9 @@ import pytest
 
 from prehension.glove_daemon import DeviceUnavailable
 from prehension.glove_daemon.drivers import hand_frames, open_driver
-from prehension.protocol.recording import RecordingError, RecordingWriter
 from prehension.glove_daemon.emulators import make_emulator
 from prehension.glove_daemon.spec import parse_spec
+from prehension.protocol.recording import RecordingError, RecordingWriter
 from tests.support.devices import align
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from prehension.kinematics.spatial import rpy_to_matrix
 from prehension.objects import make_object
 from prehension.objects.bounds import bounding_object, bounding_primitive
-from prehension.kinematics.spatial import rpy_to_matrix
 
 
 def _mesh(pose=None):

@@ -9,8 +9,7 @@ import sys
 import pytest
 
 from prehension import protocol
-from prehension.protocol.recording import RecordingError
-from prehension.protocol.recording import MAGIC, RecordingWriter, read_recording
+from prehension.protocol.recording import MAGIC, RecordingError, RecordingWriter, read_recording
 from tests.support.clients import T0_NS, write_recording
 
 
@@ -158,7 +157,8 @@ def test_module_imports_no_zmq_or_heavy_packages():
     assert out.stdout.strip() == "[]"
 
 
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st
 
 
 @settings(max_examples=200, deadline=None)

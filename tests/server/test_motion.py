@@ -230,7 +230,8 @@ def test_batch_validation_and_broadcast():
         batch.at(math.nan)
 
 
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st
 
 finite = st.floats(-720, 720, allow_nan=False)
 

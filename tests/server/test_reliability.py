@@ -13,7 +13,10 @@ import pytest
 import zmq
 
 from prehension import protocol
-from tests.support.processes import CommandClient, free_ports as _ports, start_cli as _start, stop_process as _stop
+from tests.support.processes import CommandClient
+from tests.support.processes import free_ports as _ports
+from tests.support.processes import start_cli as _start
+from tests.support.processes import stop_process as _stop
 
 pytestmark = pytest.mark.e2e
 

@@ -168,16 +168,12 @@ def test_warm_up_compiles_every_kernel_a_real_glove_frame_runs():
     (seconds, glove frames waiting)."""
     from numba.core.registry import CPUDispatcher
 
-    from prehension.server.kernels import fk as fk_kernel
-
-    from prehension.server.kernels import hand as hand_kernel
-
-    from prehension.server.kernels import ik as ik_kernel
-
-    from prehension.server.kernels import live as live_kernel
-
-    from prehension.server.kernels import primitives as primitive_kernel
     from prehension.protocol.commands import parse_command
+    from prehension.server.kernels import fk as fk_kernel
+    from prehension.server.kernels import hand as hand_kernel
+    from prehension.server.kernels import ik as ik_kernel
+    from prehension.server.kernels import live as live_kernel
+    from prehension.server.kernels import primitives as primitive_kernel
     from prehension.server.live.mapping import GloveMapping
     from prehension.server.scene import Scene
 

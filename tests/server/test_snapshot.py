@@ -19,13 +19,14 @@ import msgpack
 import numpy as np
 import pytest
 import zmq
+from zmq.utils.monitor import recv_monitor_message
 
 from prehension import protocol
-from prehension.server import snapshot as sn
 from prehension.protocol.commands import parse_command
+from prehension.server import snapshot as sn
 from prehension.server.scene import Scene, SceneError
-from tests.support.processes import ROOT, cli_env, free_ports as _ports
-from zmq.utils.monitor import recv_monitor_message
+from tests.support.processes import ROOT, cli_env
+from tests.support.processes import free_ports as _ports
 
 
 def P(cmd, **args):

@@ -92,9 +92,9 @@ def grasp_recording(path: Path, rate_hz: float = 30.0) -> dict:
     holds it for 0.6 s with the contact sensors active. Used for docs/clients.md's
     figures: ``python -c "from tests.support.clients import grasp_recording;
     grasp_recording('grasp.rec')"``. Returns {"outcome", "model"}."""
+    from prehension.objects import make_object
     from prehension.server.grasp.pipeline import grasp
     from prehension.server.motion import position_profile
-    from prehension.objects import make_object
 
     model = build_model()
     base = base_pose()

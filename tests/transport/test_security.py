@@ -10,8 +10,15 @@ import pytest
 import zmq
 
 from prehension.transport.errors import BindError
-from prehension.transport.security import (KeysError, check_bind, curve_client, curve_server, generate_keys,
-                                           load_keys, stop_authenticator)
+from prehension.transport.security import (
+    KeysError,
+    check_bind,
+    curve_client,
+    curve_server,
+    generate_keys,
+    load_keys,
+    stop_authenticator,
+)
 
 
 @pytest.fixture

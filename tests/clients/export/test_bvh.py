@@ -194,8 +194,8 @@ def test_channels_follow_the_axis_table(recorded):
 
 def test_custom_hand_length_offsets_come_from_the_recording(tmp_path):
     """A hand length that is not the default proportion: the skeleton fits the recording."""
-    from prehension.protocol.recording import RecordingWriter
     from prehension.kinematics.wire import model_message
+    from prehension.protocol.recording import RecordingWriter
     from tests.support.clients import base_pose, motion, posture_message
 
     model = build_model(1.75, hand_length=0.22)

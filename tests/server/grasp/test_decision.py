@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from prehension.server.grasp.decision import DecisionError, HandMeasures, decide, decide_primitive
 from prehension.kinematics.model import build_model
 from prehension.objects import make_object
+from prehension.server.grasp.decision import DecisionError, HandMeasures, decide, decide_primitive
 
 
 @pytest.fixture(scope="module")

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from prehension.server.grasp.decision import HandMeasures, decide
-from prehension.server.grasp.frame import FrameSearch, hand_shape
 from prehension.kinematics.model import build_model
 from prehension.objects import make_object
+from prehension.server.grasp.decision import HandMeasures, decide
+from prehension.server.grasp.frame import FrameSearch, hand_shape
 
 
 @pytest.fixture(scope="module")

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from prehension.server.grasp import frame as gf
 from prehension.kinematics.model import build_model
+from prehension.kinematics.spatial import rpy_to_matrix
 from prehension.objects import make_object
 from prehension.objects.bounds import bounding_object
+from prehension.server.grasp import frame as gf
 from prehension.server.sensors.proximity import sphere_query
-from prehension.kinematics.spatial import rpy_to_matrix
 
 
 def reference_retreat(obj, shape, R, origin, back, reach):

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prehension.server.kernels.fk import actor_state, forward_kinematics_one
 from prehension.kinematics.fk import forward_kinematics, sensor_spheres, volume_poses
 from prehension.kinematics.model import ModelError, build_model
-from prehension.objects import make_object
 from prehension.kinematics.spatial import rpy_to_matrix
+from prehension.objects import make_object
+from prehension.server.kernels.fk import actor_state, forward_kinematics_one
 
 
 def _posture_and_base(m, seed):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prehension.server.kernels import primitives as pk
-from prehension.objects import make_object
 from prehension.kinematics.spatial import rpy_to_matrix
+from prehension.objects import make_object
+from prehension.server.kernels import primitives as pk
 from prehension.server.sensors.proximity import sdf_spec
 
 SHAPES = [("box", {"extents": [0.05, 0.02, 0.08]}), ("cube", {"size": 0.04}), ("sphere", {"radius": 0.03}),

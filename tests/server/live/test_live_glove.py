@@ -12,7 +12,8 @@ import pytest
 import zmq
 
 from prehension import protocol
-from tests.support.processes import ROOT, CommandClient as Client, cli_env, free_ports
+from tests.support.processes import ROOT, cli_env, free_ports
+from tests.support.processes import CommandClient as Client
 
 pytestmark = pytest.mark.e2e
 

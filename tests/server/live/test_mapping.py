@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prehension.server.live.mapping import DRIVEN_DOFS, FINGER_ORDER, GloveMapping, GloveMappingError
 from prehension.kinematics.model import LIMITS_DEG
 from prehension.kinematics.spatial import rpy_to_matrix
+from prehension.server.live.mapping import DRIVEN_DOFS, FINGER_ORDER, GloveMapping, GloveMappingError
 
 
 def frame(flex=0.0, palm=(0.3, -0.2, 1.1), angles=(10.0, -20.0, 30.0)):

@@ -12,8 +12,9 @@ from prehension import protocol
 from prehension.kinematics.fk import forward_kinematics, volume_poses
 from prehension.kinematics.model import build_model
 from prehension.objects import make_object
+from prehension.protocol.recording import RecordingError
+from prehension.protocol.recording import read_recording as open_recording
 from prehension.server.scenario.file import load_scenario
-from prehension.protocol.recording import RecordingError, read_recording as open_recording
 from prehension.server.scenario.runner import run_scenario
 from prehension.server.scene import base_pose
 

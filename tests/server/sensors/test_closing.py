@@ -8,8 +8,8 @@ import pytest
 from prehension.kinematics.fk import forward_kinematics, sensor_spheres
 from prehension.kinematics.model import build_model
 from prehension.objects import make_object
-from prehension.server.sensors.closing import PENETRATION_TOLERANCE, ClosingHand, close_hands
 from prehension.server.grasp.strategies import STRATEGIES, Strategy, get_strategy, preshape, side_posture
+from prehension.server.sensors.closing import PENETRATION_TOLERANCE, ClosingHand, close_hands
 
 
 @pytest.fixture(scope="module")
