@@ -6,7 +6,6 @@ import pytest
 from server.grasping import grasp
 from server.model import build_model
 from server.objects import make_object
-from server.sensors import PENETRATION_TOLERANCE
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +57,7 @@ def test_standard_grasps_hold_without_penetration(model, shape, params, where):
     obj = build(shape, params, where)
     out = grasp(model, obj)
     assert out.reachable
-    assert out.max_penetration() <= PENETRATION_TOLERANCE
+    assert out.max_penetration() <= 0.5e-3  # docs/sensors.md: no sensor deeper than 0.5 mm
     contacts = out.object_contacts()
     fingers = {c.finger for c in contacts}
     if out.decision.strategy == "pinch":
@@ -109,7 +108,7 @@ def test_other_obstacles_are_respected(model):
     obj = make_object("cylinder", {"radius": 0.035, "height": 0.15}, at(0.4, -0.18, 1.0))
     wall = make_object("box", {"extents": [0.3, 0.3, 0.01]}, at(0.4, -0.18, 0.915))
     out = grasp(model, obj, obstacles=[wall], obstacle_names=["table"])
-    assert out.max_penetration() <= PENETRATION_TOLERANCE
+    assert out.max_penetration() <= 0.5e-3  # docs/sensors.md: no sensor deeper than 0.5 mm
 
 
 def test_no_posture_opens_8_cm_between_the_thumb_pad_and_the_side_of_the_index(model):

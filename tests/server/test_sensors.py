@@ -8,7 +8,7 @@ import pytest
 from server.kinematics import forward_kinematics, sensor_spheres
 from server.model import build_model
 from server.objects import make_object
-from server.sensors import PENETRATION_TOLERANCE, ClosingHand, close_hands
+from server.sensors import ClosingHand, close_hands
 from server.strategies import STRATEGIES, Strategy, get_strategy, preshape, side_posture
 
 
@@ -43,7 +43,74 @@ def test_middle_phalanx_contact_blocks_fl1_and_fl2_while_fl3_closes(model):
     fl3 = res.posture[model.dof("r_index_fl3")]
     assert res.stopped["r_index_fl3"] != res.stopped["r_index_fl1"]
     assert fl3 < res.posture[model.dof("r_index_fl2")] * 0.5
-    assert res.max_penetration <= PENETRATION_TOLERANCE
+    assert res.max_penetration <= 0.5e-3  # docs/sensors.md: no sensor deeper than 0.5 mm
+
+
+INDEX_DOFS = ("r_index_fl1", "r_index_fl2", "r_index_fl3")
+
+
+def strategy_of(fingers, rates):
+    return Strategy("test", tuple(fingers), MappingProxyType({}), MappingProxyType(rates))
+
+
+def peg_on_the_path(model, sensor, probe_flexion):
+    """A 3 mm peg 4 mm palmar of where ``sensor`` passes at the probe posture (the
+    right hand hangs with its palm toward world +Y at rest)."""
+    probe = side_posture(model, "right", probe_flexion, model.rest_posture())
+    s = sensor_spheres(model, forward_kinematics(model, probe))[model.sensor(sensor)]
+    return sphere_at(s[:3] + np.array([0.0, 0.004, 0.0]), 0.003)
+
+
+def deepest_into_sphere(model, posture, obj, radius):
+    """Deepest any right-hand sensor is inside the sphere ``obj`` (metres, <= 0: none
+    inside), recomputed from the final posture's FK (not the closing's own contact depths)."""
+    spheres = sensor_spheres(model, forward_kinematics(model, posture))
+    hand = [i for i, n in enumerate(model.sensor_names) if n.startswith("r_") and n != "r_hand_center"]
+    gap = np.linalg.norm(spheres[hand, :3] - obj.pose[:3, 3], axis=1) - spheres[hand, 3] - radius
+    return float(-gap.min())
+
+
+def test_proximal_phalanx_contact_blocks_only_fl1(model):
+    """The proximal phalanx's sensors ride on fl1 (and the pivot): a contact there stops
+    fl1, and fl2 and fl3 (past the sensor) close on to their flexion ends."""
+    st = strategy_of(("index",), {"index_fl1": 1.0, "index_fl2": 1.0, "index_fl3": 1.0})
+    peg = peg_on_the_path(model, "r_index_proximal_mid", {"index_fl1": -40})
+    res = close_hands([ClosingHand(model, "right", st, model.rest_posture(), label="r")], [peg], ["peg"]).hands[0]
+    assert res.stopped["r_index_fl1"] in ("contact:r_index_proximal_mid", "contact:r_index_pip")
+    assert res.stopped["r_index_fl2"] == res.stopped["r_index_fl3"] == "limit"
+    assert res.posture[model.dof("r_index_fl2")] == pytest.approx(-110)  # Table 3's flexion ends
+    assert res.posture[model.dof("r_index_fl3")] == pytest.approx(-90)
+    assert -40 < res.posture[model.dof("r_index_fl1")] < -5  # stopped on the way to the peg
+    assert deepest_into_sphere(model, res.posture, peg, 0.003) <= 0.5e-3  # docs/sensors.md: 0.5 mm
+
+
+def test_distal_phalanx_contact_blocks_fl1_fl2_and_fl3(model):
+    """A fingertip sensor is moved by all three flexion DOFs: its contact stops them all."""
+    st = strategy_of(("index",), {"index_fl1": 1.0, "index_fl2": 0.5, "index_fl3": 0.5})
+    peg = peg_on_the_path(model, "r_index_tip", {"index_fl1": -40, "index_fl2": -20, "index_fl3": -20})
+    res = close_hands([ClosingHand(model, "right", st, model.rest_posture(), label="r")], [peg], ["peg"]).hands[0]
+    reasons = {res.stopped[d] for d in INDEX_DOFS}
+    assert len(reasons) == 1 and reasons <= {"contact:r_index_tip", "contact:r_index_distal_mid"}, res.stopped
+    for d, end in zip(INDEX_DOFS, (-110, -110, -90)):  # all three stopped well short of their ends
+        assert end * 0.5 < res.posture[model.dof(d)] < -1
+    assert deepest_into_sphere(model, res.posture, peg, 0.003) <= 0.5e-3
+
+
+def test_one_fingers_contact_leaves_the_other_fingers_closing(model):
+    """The peg is in the index's path only: the index stops on it, the middle and ring
+    fingers close on to their limits (a contact blocks its own finger's DOFs only)."""
+    rates = {f"{f}_fl{k}": 1.0 for f in ("index", "middle", "ring") for k in (1, 2, 3)}
+    st = strategy_of(("index", "middle", "ring"), rates)
+    peg = peg_on_the_path(model, "r_index_tip", {"index_fl1": -50})
+    res = close_hands([ClosingHand(model, "right", st, model.rest_posture(), label="r")], [peg], ["peg"]).hands[0]
+    assert all(res.stopped[d].startswith("contact:r_index_") for d in INDEX_DOFS), res.stopped
+    assert {c.finger for c in res.contacts} == {"index"}
+    for finger in ("middle", "ring"):
+        for k, end in ((1, -110), (2, -110), (3, -90)):
+            assert res.stopped[f"r_{finger}_fl{k}"] == "limit"
+            assert res.posture[model.dof(f"r_{finger}_fl{k}")] == pytest.approx(end)
+    assert res.posture[model.dof("r_index_fl1")] > -60  # the index did stop
+    assert deepest_into_sphere(model, res.posture, peg, 0.003) <= 0.5e-3
 
 
 def test_joints_end_at_limits_when_nothing_is_touched(model):
@@ -81,7 +148,7 @@ def test_sensor_sensor_contact_between_two_actors(model):
     res = close_hands([ClosingHand(model, "right", st, q0, label="alice")], static_spheres=other,
                       static_names=["bob/r_thumb_tip"]).hands[0]
     assert any(c.target == "sensor:bob/r_thumb_tip" for c in res.contacts)
-    assert res.max_penetration <= PENETRATION_TOLERANCE
+    assert res.max_penetration <= 0.5e-3  # docs/sensors.md: no sensor deeper than 0.5 mm
 
 
 @pytest.mark.parametrize("strategy", sorted(STRATEGIES))
