@@ -20,6 +20,52 @@ def test_thresholds_derive_from_the_hand(m):
     assert m.two_finger_span < m.small < m.lateral_max < m.one_hand_span
 
 
+def test_default_thresholds_are_the_documented_values(m):
+    """docs/planner.md's table for the default 1.75 m actor (hand length 18.9 cm),
+    written out here, not read from the code: two finger breadths 3.6 cm, small 5.7 cm,
+    lateral_max 6.2 cm, one hand 8.5 cm (to the documented rounding)."""
+    assert m.hand_length == pytest.approx(0.189, abs=0.0005)
+    assert m.two_finger_span == pytest.approx(0.036, abs=0.0006)
+    assert m.small == pytest.approx(0.057, abs=0.0006)
+    assert m.lateral_max == pytest.approx(0.062, abs=0.0006)
+    assert m.one_hand_span == pytest.approx(0.085, abs=0.0006)
+    # and as fractions of the hand length (0.19 L, 0.30 L, 0.33 L, 0.45 L)
+    L = m.hand_length
+    assert m.two_finger_span / L == pytest.approx(0.19, abs=0.006)
+    assert (m.small / L, m.lateral_max / L, m.one_hand_span / L) == pytest.approx((0.30, 0.33, 0.45), abs=1e-9)
+
+
+@pytest.mark.parametrize("shape,params,strategy", [
+    ("sphere", {"radius": 0.0275}, "tripod"),  # 5.5 cm: small (<= 5.7 cm)
+    ("sphere", {"radius": 0.030}, "wrap"),  # 6 cm: large
+    ("cube", {"size": 0.055}, "pinch"),  # small cube
+    ("cube", {"size": 0.060}, "lateral"),  # between 5.7 and 6.2 cm: fits between thumb and fingers
+    ("cylinder", {"radius": 0.0275, "height": 0.15}, "pinch"),  # 5.5 cm diameter: thin
+    ("cylinder", {"radius": 0.030, "height": 0.15}, "wrap"),
+])
+def test_documented_sizes_decide_for_the_default_hand(shape, params, strategy):
+    """Objects a few millimetres either side of the documented 5.7 cm "small" threshold,
+    sized in literal centimetres (the rows above use the code's thresholds)."""
+    d = decide_primitive(shape, params, HandMeasures.from_model(build_model()))
+    assert (d.strategy, d.hands) == (strategy, 1)
+
+
+def test_too_small_for_three_looks_at_the_line_dimension_too(m):
+    """The "too small for more than two fingers" rule needs both the grasp span and the
+    length along which the fingers line up under two finger breadths (3.6 cm): a thin
+    but long cylinder or a thin flat box is a plain small pinch, not too small."""
+    rod = decide_primitive("cylinder", {"radius": 0.01, "height": 0.15}, m)  # 2 cm thick, 15 cm long
+    assert (rod.strategy, rod.size_class, rod.threshold) == ("pinch", "small", "small")
+    plate = decide_primitive("box", {"extents": [0.10, 0.02, 0.10]}, m)  # 2 cm thin, 10 cm wide
+    assert (plate.strategy, plate.size_class, plate.threshold) == ("pinch", "small", "small")
+    # a thin stick narrower than two fingers in both directions is too small
+    stick = decide_primitive("box", {"extents": [0.02, 0.03, 0.15]}, m)
+    assert stick.size_class == "too_small_for_three" and stick.value == pytest.approx(0.03)
+    # and one just longer than two finger breadths along the line is not
+    wider = decide_primitive("box", {"extents": [0.02, 0.04, 0.15]}, m)
+    assert wider.size_class == "small"
+
+
 def around(value):
     return value * 0.97, value * 1.03
 
@@ -63,6 +109,15 @@ def test_frustum_rows(m):
     assert decide_primitive("frustum", {**params, "bottom_radius": 0.2}, m, "thick").hands == 2
     with pytest.raises(DecisionError):
         decide_primitive("frustum", params, m, "middle")
+
+
+def test_frustum_default_part(m):
+    """docs/planner.md: with no part asked for, the thin part when it is small enough to
+    pinch, else the thick one."""
+    d = decide_primitive("frustum", {"bottom_radius": 0.04, "top_radius": 0.012, "height": 0.3}, m)
+    assert (d.part, d.strategy) == ("thin", "pinch")
+    d = decide_primitive("frustum", {"bottom_radius": 0.04, "top_radius": 0.035, "height": 0.3}, m)
+    assert (d.part, d.strategy) == ("thick", "wrap")
 
 
 def test_rule_too_small_for_more_than_two_fingers(m):
