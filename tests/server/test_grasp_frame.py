@@ -4,8 +4,10 @@ import trimesh
 
 from server.grasp_decision import HandMeasures, decide
 from server.grasp_frame import FrameSearch, hand_shape
+from server.kinematics import forward_kinematics, sensor_spheres
 from server.model import build_model
 from server.objects import make_object
+from server.strategies import get_strategy, preshape
 
 
 @pytest.fixture(scope="module")
@@ -74,8 +76,22 @@ def test_two_hands_on_opposite_sides(model, search):
     right, left = search.plan(obj, decision, model.rest_posture())
     assert (right.side, left.side) == ("right", "left")
     assert np.dot(right.pose[:3, 2], left.pose[:3, 2]) < -0.8
-    assert not search._hands_collide(right, left, decision.strategy)
     assert right.reachable and left.reachable
+    # the two open hands do not collide: the actor at both arms' IK solutions, both hands
+    # in the strategy's preshape, every right-hand sensor sphere clear of every left one
+    q = model.rest_posture()
+    for fr in (right, left):
+        arm = model.arm_dofs(fr.side)
+        q[arm] = fr.ik.posture[arm]
+    st = get_strategy(decision.strategy)
+    for side in ("right", "left"):
+        q = preshape(model, side, st, q)
+    spheres = sensor_spheres(model, forward_kinematics(model, q))
+    r, lt = (spheres[[i for i, n in enumerate(model.sensor_names) if n.startswith(p) and not n.endswith("hand_center")]]
+             for p in ("r_", "l_"))
+    gap = np.linalg.norm(r[:, None, :3] - lt[None, :, :3], axis=-1) - r[:, None, 3] - lt[None, :, 3]
+    assert len(r) == len(lt) == 36
+    assert gap.min() > 0.0, gap.min()
 
 
 def test_large_sphere_frame_ends_near_the_surface(model, search):
