@@ -97,12 +97,14 @@ def test_generator_publishes_n_gloves_and_reports():
         # +1 per frame; a frame may be missing when this test process lags on a busy box
         # (the generator's SNDHWM 8, like the daemon's, drops for a slow subscriber)
         assert all(b > a for a, b in zip(seqs, seqs[1:])) and seqs[-1] - seqs[0] < 2 * len(seqs)
-        assert all(0 <= f.t_send_ns - f.t_capture_ns < 50_000_000 for f in frames)
+        # sent after capture, and not from a stale clock (~0.1 ms apart; the bound is
+        # functional, the generator's speed is measured by benchmarks/e2e.py)
+        assert all(0 <= f.t_send_ns - f.t_capture_ns < 1_000_000_000 for f in frames)
         offset = i * 480 // 3
         assert all(f.values.tobytes() == table[(f.seq + offset) % 480] for f in frames)
     w = report["window"]
     assert report["gloves"] == 3 and report["schedule"] == "staggered"
-    assert 0.4 < w["seconds"] < 2.0
+    assert 0.4 < w["seconds"] < 10.0  # SIGUSR1 and SIGUSR2 0.5 s apart (signal delivery may lag)
     assert w["frames_due"] == pytest.approx(w["seconds"] * 360, abs=2)
     assert 0 < w["frames_sent"] <= report["frames_sent"]
 

@@ -126,10 +126,14 @@ def test_two_browsers_get_updates_and_a_slow_one_skips_to_the_newest(gateway):
         async with connect(uri, compression=None) as a, connect(uri, sock=sock, max_queue=1, compression=None) as b:
             hello = json.loads(await a.recv())
             assert hello["type"] == "hello" and hello["v"] == 1
-            thread, result = run_publisher(server_port, seconds=10.0, rate_hz=75.0, count=150)
-            reader = asyncio.create_task(read_all(a, fast, quiet=2.0, until=saw_final(149)))
-            await asyncio.sleep(1.6)  # b does not read while most rounds go out
-            await read_all(b, slow, quiet=2.0, until=saw_final(149))
+            thread, result = run_publisher(server_port, seconds=20.0, rate_hz=75.0, count=150)
+            reader = asyncio.create_task(read_all(a, fast, quiet=2.0, limit=25.0, until=saw_final(149)))
+            # b does not read while most rounds go out: until the fast browser has seen
+            # round 110 (a handshake on what was sent, not a guess of how long it takes)
+            deadline = time.monotonic() + 20.0
+            while max(seqs(fast, "ann"), default=-1) < 110 and time.monotonic() < deadline and not reader.done():
+                await asyncio.sleep(0.02)
+            await read_all(b, slow, quiet=2.0, limit=25.0, until=saw_final(149))
             await reader
             await asyncio.to_thread(thread.join, 10)
         return fast, slow, result["rounds"]
@@ -141,9 +145,10 @@ def test_two_browsers_get_updates_and_a_slow_one_skips_to_the_newest(gateway):
     assert fast_ann and fast_ann[-1] == rounds - 1
     assert slow_ann and slow_ann[-1] == rounds - 1
     assert seqs(slow, "bob")[-1] == rounds - 1
-    # The fast browser saw (nearly) every posture; the slow one skipped most of them
-    # rather than working through a backlog, in order and with a large gap.
-    assert len(fast_ann) > 0.8 * rounds
+    # The fast browser saw (nearly) every posture from the first one that reached it (the
+    # gateway's SUB connects to the publisher after it binds); the slow one skipped most
+    # of them rather than working through a backlog, in order and with a large gap.
+    assert fast_ann[0] < 110 and len(fast_ann) > 0.8 * (rounds - fast_ann[0])
     assert len(slow_ann) < 0.5 * len(fast_ann), (len(slow_ann), len(fast_ann))
     assert slow_ann == sorted(slow_ann)
     assert max(b - a for a, b in zip(slow_ann, slow_ann[1:])) > 20
@@ -191,7 +196,20 @@ def test_bad_server_messages_are_counted_not_fatal(gateway):
     async def watch():
         out: list = []
         async with connect(f"ws://127.0.0.1:{http_port}/ws") as ws:
-            await asyncio.sleep(0.5)  # the SUB connection settles
+            # handshake: valid postures until one comes through the gateway (its SUB is
+            # connected from then on and gets every message, in order), then count
+            k, through = 0, False
+            deadline = time.monotonic() + 15
+            while not through and time.monotonic() < deadline:
+                pub.send_multipart(protocol.encode(stream.postures(k / 20, time.time_ns())[0]))
+                k += 1
+                try:
+                    while True:
+                        msg = json.loads(await asyncio.wait_for(ws.recv(), 0.1))
+                        through |= msg["type"] == "posture"
+                except TimeoutError:
+                    pass
+            assert through, "no posture came through the gateway"
             for i in range(20):
                 pub.send_multipart([b"posture/ann", b"\xc1 not msgpack"])
                 pub.send_multipart([b"scene", b"\x81\xa1v\x01"])  # {"v": 1}: missing keys
@@ -213,7 +231,7 @@ def test_bad_server_messages_are_counted_not_fatal(gateway):
     report = [m for m in out if m["type"] == "gateway"][-1]
     assert report["dropped"].get("bad_msgpack", 0) == 20
     assert report["dropped"].get("missing_key", 0) == 20
-    assert len(seqs(out, "ann")) >= 10  # the valid ones still flow
+    assert len(seqs(out, "ann")) >= 10  # the valid ones still flow (the newest may replace queued ones)
     assert proc.poll() is None
 
 

@@ -21,7 +21,12 @@ def make(tracker: bool = False, record=None):
     glove = open_driver(parse_spec("5dt16:/dev/null"))
     trk = open_driver(parse_spec("fastrak:/dev/null"), "tracker") if tracker else None
     cal = default_calibration(glove.profile, trk.profile if trk else None)
-    return GloveDaemon(glove, trk, cal, "left", sent.append, record, tracker_stale_s=0.05), sent
+    return GloveDaemon(glove, trk, cal, "left", sent.append, record, tracker_stale_s=STALE_S), sent
+
+
+#: The daemon's default (docs/glove_daemon.md's --tracker-stale): wide enough that the
+#: pause between two statements of a test never makes a fresh sample stale.
+STALE_S = 0.25
 
 
 def test_each_reading_is_one_frame_with_seq_and_times():
@@ -45,7 +50,7 @@ def test_tracker_sample_used_while_fresh_then_fixed_pose():
     daemon, sent = make(tracker=True)
     daemon._on_tracker(Reading(0, palm=PalmSample(np.array([10.0, 0.0, 0.0]), np.eye(3))))
     daemon.publish_reading(Reading(1, channels=[0.0] * 16))
-    time.sleep(0.1)  # older than tracker_stale_s
+    time.sleep(STALE_S + 0.05)  # older than tracker_stale_s (a sleep never ends early)
     daemon.publish_reading(Reading(2, channels=[0.0] * 16))
     fresh, stale = (protocol.decode(f) for f in sent)
     assert fresh.tracked and fresh.values[10:13] == pytest.approx([0.254, 0, 0])

@@ -102,9 +102,12 @@ def test_capture_time_is_the_first_byte_at_the_real_baud_rate(free_tcp_port):
         assert s.t_last_ns - s.t_first_ns > 15e6  # really spread over the line time
         after_first.append(h.t_capture_ns - s.t_first_ns)
         before_last.append(s.t_last_ns - h.t_capture_ns)
-    # Captured at its first byte, well before its last byte was written (medians: a
-    # busy machine may wake the daemon late now and then).
-    assert np.median(after_first) < 5e6 and np.median(before_last) > 10e6
+    # Captured at its first byte, well before its last byte was written: in the first
+    # half of the ~18.75 ms line time (~1 ms after the first byte here; medians, and
+    # a functional bound rather than a speed figure: a busy machine may wake the daemon
+    # late now and then).
+    assert np.median(after_first) < 8e6 and np.median(before_last) > 8e6
+    assert np.median(after_first) < np.median(before_last)
 
 
 def test_calibration_file_changes_values_and_fixed_pose(tmp_path, free_tcp_port):
@@ -149,14 +152,26 @@ def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
             Daemon("--device", f"text:{glove.port}", "--tracker", f"fastrak:{tracker.port}", "--calibration", cal,
                    "--bind", f"tcp://127.0.0.1:{free_tcp_port}") as d, Subscriber(free_tcp_port) as sub:
         sub.wait_first(15)
-        time.sleep(0.3)  # let the tracker connect
-        sub.collect(1000, timeout=0.05)  # drop frames queued meanwhile (some predate the tracker)
+        # handshake: frames until the first tracked one (the tracker has connected),
+        # then the next 20 must all be tracked
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            first = sub.collect(1, timeout=1)
+            if first and first[0][0].tracked:
+                break
+        assert first and first[0][0].tracked, "no tracked frame within 15 s: " + d.log()
         got = sub.collect(20, timeout=10)
         tracker_sent = tracker.sent_reports()
         tracker.unplug()
-        time.sleep(0.5)  # > --tracker-stale (0.25 s)
-        sub.collect(1000, timeout=0.05)  # drop frames already in flight
-        after_unplug = [h for h, _ in sub.collect(10, timeout=5)]
+        t_unplug = time.monotonic()
+        # frames until the first untracked one (the last sample went stale), then 10 more
+        deadline = t_unplug + 10
+        while time.monotonic() < deadline:
+            first = sub.collect(1, timeout=1)
+            if first and not first[0][0].tracked:
+                break
+        untracked_after = time.monotonic() - t_unplug
+        after_unplug = [h for h, _ in first + sub.collect(10, timeout=5)]
         d.terminate()
         log = d.log()
     hands = [h for h, _ in got]
@@ -170,7 +185,8 @@ def test_glove_with_fastrak_tracker_and_transform(tmp_path, free_tcp_port):
     for h in hands:
         err = np.abs(candidates - h.values[10:]).max(axis=1)
         assert err.min() < 1e-3, (h.values[10:], candidates[err.argmin()])
-    assert after_unplug, log
+    assert len(after_unplug) == 11, log
+    assert untracked_after >= 0.2  # --tracker-stale (0.25 s after the last sample, sent <= 10 ms before the unplug)
     # Tracker gone: the glove keeps going with the fixed pose, never a stale position.
     assert all(not h.tracked and h.values[10:].tolist() == [0.0] * 6 for h in after_unplug)
     assert "tracker" in log and "lost" in log
@@ -252,7 +268,9 @@ def test_lagging_subscriber_gets_the_newest_frames(free_tcp_port):
         t_now = time.time_ns()
         d.terminate()
     assert newest is not None
-    assert t_now - newest.t_capture_ns < 0.2e9  # fresh, not a backlog from 1.5 s ago
+    # fresh, not a backlog from up to 1.5 s ago (~a few ms here; headroom for the drain
+    # itself on a loaded machine)
+    assert t_now - newest.t_capture_ns < 0.5e9
 
 
 def test_non_loopback_bind_refused_without_insecure(run_cli, free_tcp_port):

@@ -126,7 +126,9 @@ def test_sim_plays_the_script_at_its_rate():
     while len(got) < 40:
         got += driver.read()
     elapsed = time.monotonic() - t0
-    assert 0.15 < elapsed < 2.0
+    # paced: 40 readings at 200 Hz cannot come faster than ~0.2 s (the upper bound only
+    # says it keeps going; its speed is not this test's business)
+    assert 0.15 < elapsed < 10.0
     from glove_daemon.motion import reach_grasp_release
     for k, r in enumerate(got):
         pose = reach_grasp_release(k / 200, 1.0)

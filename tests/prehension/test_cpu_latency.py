@@ -16,7 +16,7 @@ import pytest
 from prehension import cpu_latency
 from prehension.cli import CliError
 from prehension.cpu_latency import CpuLatencyError, CpuLatencyRequest
-from tests.conftest import ROOT, cli_env
+from tests.conftest import ROOT, cli_env, free_ports
 
 REAL = cpu_latency.DEVICE
 CAN_HOLD = os.path.exists(REAL) and os.access(REAL, os.W_OK)
@@ -58,9 +58,9 @@ def _current_bound() -> int:
 
 @pytest.mark.e2e
 @pytest.mark.skipif(not CAN_HOLD, reason=f"{REAL} is not writable by this user (needs root)")
-def test_server_holds_the_request_while_it_runs(free_tcp_port):
+def test_server_holds_the_request_while_it_runs():
     before = _current_bound()
-    pub, cmd = free_tcp_port, free_tcp_port + 1
+    pub, cmd = free_ports(2)  # both checked free (free_tcp_port + 1 was not)
     proc = subprocess.Popen([sys.executable, "-m", "prehension", "server", "--low-latency",
                              "--bind-pub", f"tcp://127.0.0.1:{pub}", "--bind-cmd", f"tcp://127.0.0.1:{cmd}"],
                             env=cli_env(), cwd=ROOT, stderr=subprocess.PIPE, text=True)

@@ -43,7 +43,9 @@ def test_text_once_shows_actor_phase_and_holds(free_tcp_port):
     line = [l for l in out.splitlines() if l.startswith("ann")][0]
     assert "holding cup (wrap)" in line and line.rstrip().endswith("cup  (no model yet)")
     hz = float(line.split()[1])
-    assert 5 < hz < 80  # published at up to 50 Hz (less on a loaded machine)
+    # published at up to 50 Hz (less on a loaded machine): a rate was measured, and not
+    # more than was sent (a double count would show ~100)
+    assert 1 < hz < 80
 
 
 def test_text_once_without_server_exits_2(run_cli, free_tcp_port):

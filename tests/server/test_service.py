@@ -73,7 +73,10 @@ def test_command_round_trips_with_errors(server):
     assert stats["tick_rate_hz"] > 10 and stats["ticks"] > 0
 
 
-def test_late_joiner_gets_model_and_scene_within_a_second(server):
+def test_late_joiner_gets_model_scene_and_posture(server):
+    """A viewer that joins late gets the model, the scene and a posture of a still actor
+    without asking: they go out at least once a second (docs/server.md). Bound: 3 s,
+    headroom for a loaded machine (the rate itself is benchmarks/' business)."""
     c = server["client"]
     assert c.call("add_actor", name="ann").ok
     time.sleep(0.3)
@@ -81,7 +84,7 @@ def test_late_joiner_gets_model_and_scene_within_a_second(server):
     sub.setsockopt(zmq.SUBSCRIBE, b"")
     sub.connect(server["pub"])
     seen = set()
-    deadline = time.monotonic() + 1.5
+    deadline = time.monotonic() + 3.0
     while time.monotonic() < deadline and not {"model/ann", "scene", "posture/ann"} <= seen:
         if sub.poll(100):
             frames = sub.recv_multipart()

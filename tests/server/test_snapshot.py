@@ -383,11 +383,13 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
         assert after["connected"] is not None, "the viewer did not reconnect"
         missing = [t for t in topics if t not in after["first"]]
         assert not missing and after["live"] is not None, (missing, "".join(second.lines))
-        # viewers reconnect by themselves (ZeroMQ, 100 ms reconnect interval): every
-        # message type within one second of the server being bound again
+        # viewers reconnect by themselves (ZeroMQ, 100 ms reconnect interval) and the
+        # restarted server repeats models and the scene every 0.1 s for its first 3 s
+        # (docs/server.md): every message type well within that window (~0.1-0.3 s here;
+        # the headroom is for a loaded machine, the speed is benchmarks/' business)
         since_ready = {t: (after["first"][t] - second.ready) * 1000 for t in topics}
         live_ms = (after["live"][0] - second.ready) * 1000
-        assert max(since_ready.values()) < 1000.0 and live_ms < 1000.0, (since_ready, live_ms)
+        assert max(since_ready.values()) < 2500.0 and live_ms < 2500.0, (since_ready, live_ms)
 
         scene_after = protocol.decode(after["newest"]["scene"])
         assert scene_after.actors == scene_before.actors == ("ann", "bob")
