@@ -32,10 +32,15 @@ def test_ik_unreachable_exits_1_with_result(run_cli):
     assert result.json()["reason"] in ("unreachable", "iteration_limit")
 
 
-@pytest.mark.parametrize("args", [["--position", "1", "2"], ["--position", "a", "0", "0"], ["--side", "up", "--position", "0", "0", "1"],
-                                  ["--position", "0", "0", "1", "--quat", "0", "0", "0", "0"],
-                                  ["--position", "0", "0", "1", "--orientation-weight", "3"]])
-def test_ik_bad_input(run_cli, args):
+@pytest.mark.parametrize("args, says", [
+    (["--position", "1", "2"], "argument --position: expected 3 arguments"),
+    (["--position", "a", "0", "0"], "argument --position: not a number: 'a'"),
+    (["--side", "up", "--position", "0", "0", "1"], "argument --side: invalid choice: 'up'"),
+    (["--position", "0", "0", "1", "--quat", "0", "0", "0", "0"], "quaternion must be finite and non-zero"),
+    (["--position", "0", "0", "1", "--orientation-weight", "3"], "--orientation-weight must be between 0 and 1"),
+])
+def test_ik_bad_input(run_cli, args, says):
     result = run_cli("ik", *args)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr and "error:" in result.stderr
+    assert says in result.stderr.strip().splitlines()[-1], result.stderr

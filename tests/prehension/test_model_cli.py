@@ -20,13 +20,19 @@ def test_model_text_summary(run_cli):
     assert "68 DOFs" in result.stdout
 
 
-@pytest.mark.parametrize("args", [["--height", "-1"], ["--height", "abc"], ["--height", "nan"], ["--height", "7"],
-                                  ["--hand-length", "0.001"]])
-def test_model_bad_input_is_one_line_error(run_cli, args):
+@pytest.mark.parametrize("args, says", [
+    (["--height", "-1"], "argument --height: must be > 0"),
+    (["--height", "abc"], "argument --height: not a number: 'abc'"),
+    (["--height", "nan"], "argument --height: must be finite"),
+    (["--height", "7"], "height must be between 0.5 and 2.5 m, got 7.0"),
+    (["--hand-length", "0.001"], "hand length must be between 4 % and 20 % of the height"),
+])
+def test_model_bad_input_is_one_line_error(run_cli, args, says):
     result = run_cli("model", *args)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
-    assert "error:" in result.stderr.strip().splitlines()[-1]
+    last = result.stderr.strip().splitlines()[-1]
+    assert "error:" in last and says in last, result.stderr
 
 
 def test_export_urdf(run_cli, tmp_path):
@@ -40,6 +46,8 @@ def test_export_urdf(run_cli, tmp_path):
 def test_export_urdf_bad_side(run_cli, tmp_path):
     result = run_cli("export", "urdf", "--side", "middle", "-o", tmp_path / "x.urdf")
     assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "argument --side: invalid choice: 'middle'" in result.stderr
+    assert not (tmp_path / "x.urdf").exists()
 
 
 def test_export_urdf_unwritable(run_cli, tmp_path):

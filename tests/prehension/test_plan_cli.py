@@ -30,13 +30,18 @@ def test_plan_mesh_file(run_cli, tmp_path):
     assert data["decision"]["shape"] == "mesh" and data["decision"]["strategy"] == "tripod"
 
 
-@pytest.mark.parametrize("args", [["--shape", "blob", "--size", "1"], ["--shape", "cube", "--size", "-0.1"],
-                                  ["--shape", "cube", "--size", "nan"], ["--shape", "cube"],
-                                  ["--shape", "mesh", "--mesh", "/no/such/file.obj"]])
-def test_plan_bad_input(run_cli, args):
+@pytest.mark.parametrize("args, says", [
+    (["--shape", "blob", "--size", "1"], "argument --shape: invalid choice: 'blob'"),
+    (["--shape", "cube", "--size", "-0.1"], "argument --size: must be > 0"),
+    (["--shape", "cube", "--size", "nan"], "argument --size: must be finite"),
+    (["--shape", "cube"], "--shape cube needs --size"),
+    (["--shape", "mesh", "--mesh", "/no/such/file.obj"], "mesh file not found: /no/such/file.obj"),
+])
+def test_plan_bad_input(run_cli, args, says):
     result = run_cli("plan", *args)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr and "error:" in result.stderr
+    assert says in result.stderr.strip().splitlines()[-1], result.stderr
 
 
 def test_plan_broken_mesh_file(run_cli, tmp_path):
@@ -44,3 +49,4 @@ def test_plan_broken_mesh_file(run_cli, tmp_path):
     path.write_text("this is not a mesh\nv 1 2\nf 9 9 9\n")
     result = run_cli("plan", "--shape", "mesh", "--mesh", path)
     assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"cannot read mesh file {path}" in result.stderr

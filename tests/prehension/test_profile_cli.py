@@ -53,15 +53,20 @@ def test_plot_written_as_png(run_cli, tmp_path):
     assert result.json()["plot"] == str(out)
 
 
-@pytest.mark.parametrize("args", [("--n", "0"), ("--samples", "2"), ("--plot", "/nonexistent-dir/x.png")])
-def test_bad_input_is_one_line_error(run_cli, args):
+@pytest.mark.parametrize("args, says", [
+    (("--n", "0"), "--n must be integers >= 1, got 0"),
+    (("--samples", "2"), "--samples must be at least 3, got 2"),
+    (("--plot", "/nonexistent-dir/x.png"), "cannot write /nonexistent-dir/x.png"),
+])
+def test_bad_input_is_one_line_error(run_cli, args, says):
     result = run_cli("profile", *args)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("prehension profile: error:")
+    assert len(lines) == 1 and lines[0].startswith("prehension profile: error:") and says in lines[0]
 
 
 def test_argparse_rejects_non_integer_n(run_cli):
     result = run_cli("profile", "--n", "1.5")
     assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "argument --n: invalid int value: '1.5'" in result.stderr

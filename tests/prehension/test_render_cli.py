@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import zmq
 from PIL import Image
 
@@ -58,3 +59,8 @@ def test_png_from_live_stream(tmp_path, free_tcp_port):
     assert proc.returncode == 0, err
     img = Image.open(tmp_path / "live.png")
     assert img.size == (300, 300)
+    # the streamed actor is drawn: tab:blue bone pixels (as test_renderer counts them)
+    # below the legend (whose own blue line is in the top 70 rows; ~95 bone pixels here)
+    rgb = np.asarray(img.convert("RGB")).astype(int)
+    blue = np.abs(rgb - (31, 119, 180)).max(axis=-1) < 40
+    assert blue[70:].sum() > 40, int(blue[70:].sum())
