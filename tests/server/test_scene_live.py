@@ -176,14 +176,14 @@ def test_compiled_touching_equals_the_numpy_gaps(seed):
     gap = np.minimum(obstacles[0].query(sp[:, :3]).distance - sp[:, 3],
                      (np.linalg.norm(sp[:, None, :3] - spheres[None, :, :3], axis=-1)
                       - sp[:, None, 3] - spheres[None, :, 3]).min(axis=1))
-    expected = idx[gap <= live.TOUCH_DISTANCE]
+    expected = idx[gap <= 0.5e-3]  # docs/server.md: a sensor within 0.5 mm of something is active
     from server import live_kernel
     from server.primitive_kernel import primitive_spec
 
     kind, prm, pose = primitive_spec(obstacles[0])
     gaps = live_kernel.sensor_gaps(np.ascontiguousarray(sp[:, :3]), np.ascontiguousarray(sp[:, 3]),
                                    np.array([kind]), prm[None], pose[None], spheres)
-    np.testing.assert_array_equal(idx[gaps <= live.TOUCH_DISTANCE], expected)
+    np.testing.assert_array_equal(idx[gaps <= 0.5e-3], expected)
     np.testing.assert_array_equal(live.touching(a, "right", obstacles, spheres), expected)
 
 
