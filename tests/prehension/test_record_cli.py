@@ -12,7 +12,7 @@ import numpy as np
 import zmq
 
 import protocol
-from protocol.recording import read_recording
+from protocol.recording import RecordingError, read_recording
 from tests.conftest import ROOT, cli_env
 
 RATE_HZ = 200.0
@@ -26,6 +26,14 @@ def _posture(seq: int) -> list[bytes]:
 
 def _recorded_seqs(path) -> list[int]:
     return [m.seq for _, _, m in read_recording(path) if isinstance(m, protocol.Posture)]
+
+
+def _seqs_so_far(path) -> list[int]:
+    """The recorded seqs while the recorder runs: none until its header is on disk."""
+    try:
+        return _recorded_seqs(path) if path.exists() else []
+    except RecordingError:  # created, header not written yet
+        return []
 
 
 def test_sigkill_loses_only_the_last_moments(tmp_path, free_tcp_port):
@@ -62,7 +70,7 @@ def test_sigkill_loses_only_the_last_moments(tmp_path, free_tcp_port):
                 next_t += period
             if now >= next_sample:  # the handshake (the first posture on disk), then lag samples
                 next_sample = now + 0.04
-                recorded = _recorded_seqs(out) if out.exists() else []
+                recorded = _seqs_so_far(out)
                 if recorded and connected_at is None:
                     connected_at = now
                 elif recorded and recorded[-1] + 1 < len(sent):
