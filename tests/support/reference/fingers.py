@@ -6,8 +6,13 @@ from __future__ import annotations
 import numpy as np
 
 from prehension.kinematics.model import FINGER_NAMES, HAND_DOFS, PREFIX
-from prehension.server.live.fingers import BLOCK_TOLERANCE
 from prehension.server.sensors.hand import hand_kinematics, hand_sensor_centres
+
+
+#: How far a blocked live finger may end inside something: 0.1 mm (docs/server.md; the
+#: bisection's slack), written here, not read from the code under test, so that loosening
+#: the code's tolerance fails the equivalence tests.
+LIVE_SLACK = 1e-4
 
 
 def reference_blocked_fingers(a, side, q_goal, obstacles, spheres):
@@ -40,11 +45,11 @@ def reference_blocked_fingers(a, side, q_goal, obstacles, spheres):
             flat = c.reshape(-1, 3)
             for o in obstacles:
                 d = o.query(flat).distance.reshape(len(fr), -1) - r
-                ok &= np.all(d >= -BLOCK_TOLERANCE, axis=1)
+                ok &= np.all(d >= -LIVE_SLACK, axis=1)
             if len(spheres):
                 d = np.linalg.norm(c[:, :, None, :] - spheres[None, None, :, :3], axis=-1) - r[None, :, None] \
                     - spheres[None, None, :, 3]
-                ok &= np.all(d >= -BLOCK_TOLERANCE, axis=(1, 2))
+                ok &= np.all(d >= -LIVE_SLACK, axis=(1, 2))
             return ok
 
         ok = free(fractions)
