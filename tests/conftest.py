@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from prehension.kinematics.model import build_model
 from tests.support.processes import ROOT, CliResult, cli_env
 
 
@@ -37,3 +38,9 @@ def free_tcp_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def model():
+    """The default actor model (1.75 m): frozen, so one for the whole session."""
+    return build_model()

@@ -5,11 +5,6 @@ from prehension.kinematics import anthropometry as A
 from prehension.kinematics.model import ARM_DOFS, HAND_DOFS, LIMITS_DEG, ModelError, build_model, dof_names_for
 
 
-@pytest.fixture(scope="module")
-def model():
-    return build_model()
-
-
 def test_dof_names_and_counts(model):
     assert len(ARM_DOFS) == 11 and len(HAND_DOFS) == 23
     assert list(model.dof_names) == dof_names_for()

@@ -2,14 +2,8 @@ import numpy as np
 import pytest
 
 from prehension.kinematics.fk import hand_center_pose
-from prehension.kinematics.model import build_model
 from prehension.kinematics.spatial import rotation_angle_deg
 from prehension.server.ik import ArmIK, IKError, arm_chain, pose_from
-
-
-@pytest.fixture(scope="module")
-def model():
-    return build_model()
 
 
 @pytest.fixture(scope="module")

@@ -27,16 +27,11 @@ from prehension.server import snapshot as sn
 from prehension.server.scene import Scene, SceneError
 from tests.support.processes import ROOT, cli_env
 from tests.support.processes import free_ports as _ports
+from tests.support.scenes import run
 
 
 def P(cmd, **args):
     return parse_command(cmd, args)
-
-
-def run(scene: Scene, seconds: float, dt: float = 1 / 30) -> None:
-    end = scene.time + seconds
-    while scene.time < end - 1e-9:
-        scene.step(dt)
 
 
 TETRA = {"vertices": [[0, 0, 0], [0.06, 0, 0], [0, 0.06, 0], [0, 0, 0.06]],

@@ -3,16 +3,10 @@ import pytest
 import trimesh
 
 from prehension.kinematics.fk import forward_kinematics, sensor_spheres
-from prehension.kinematics.model import build_model
 from prehension.objects import make_object
 from prehension.server.grasp.decision import HandMeasures, decide
 from prehension.server.grasp.frame import FrameSearch, hand_shape
 from prehension.server.grasp.strategies import get_strategy, preshape
-
-
-@pytest.fixture(scope="module")
-def model():
-    return build_model()
 
 
 @pytest.fixture(scope="module")

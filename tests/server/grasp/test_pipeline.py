@@ -3,14 +3,8 @@
 import numpy as np
 import pytest
 
-from prehension.kinematics.model import build_model
 from prehension.objects import make_object
 from prehension.server.grasp.pipeline import grasp
-
-
-@pytest.fixture(scope="module")
-def model():
-    return build_model()
 
 
 def at(x, y, z):

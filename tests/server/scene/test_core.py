@@ -7,16 +7,11 @@ import pytest
 
 from prehension.protocol.commands import parse_command
 from prehension.server.scene import Scene, SceneError
+from tests.support.scenes import run
 
 
 def P(cmd, **args):
     return parse_command(cmd, args)
-
-
-def run(scene: Scene, seconds: float, dt: float = 1 / 30) -> None:
-    end = scene.time + seconds
-    while scene.time < end - 1e-9:
-        scene.step(dt)
 
 
 @pytest.fixture

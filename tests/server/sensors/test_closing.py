@@ -6,15 +6,9 @@ import numpy as np
 import pytest
 
 from prehension.kinematics.fk import forward_kinematics, sensor_spheres
-from prehension.kinematics.model import build_model
 from prehension.objects import make_object
 from prehension.server.grasp.strategies import STRATEGIES, Strategy, get_strategy, preshape, side_posture
 from prehension.server.sensors.closing import ClosingHand, close_hands
-
-
-@pytest.fixture(scope="module")
-def model():
-    return build_model()
 
 
 def index_only(rates):

@@ -8,7 +8,6 @@ import numpy as np
 from prehension.kinematics.model import FINGER_NAMES, HAND_DOFS, PREFIX
 from prehension.server.sensors.hand import hand_kinematics, hand_sensor_centres
 
-
 #: How far a blocked live finger may end inside something: 0.1 mm (docs/server.md; the
 #: bisection's slack), written here, not read from the code under test, so that loosening
 #: the code's tolerance fails the equivalence tests.
