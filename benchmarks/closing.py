@@ -20,13 +20,13 @@ from _common import load_average, machine, median, single_core  # noqa: E402
 single_core()
 
 import numpy as np  # noqa: E402
-
 from grasp_quality import build, standard_set  # noqa: E402
+
+from prehension.kinematics.model import build_model  # noqa: E402
 from prehension.server.grasp.decision import HandMeasures, decide  # noqa: E402
 from prehension.server.grasp.frame import FrameSearch, preshape  # noqa: E402
-from prehension.kinematics.model import build_model  # noqa: E402
-from prehension.server.sensors.closing import ClosingHand, close_hands  # noqa: E402
 from prehension.server.grasp.strategies import get_strategy  # noqa: E402
+from prehension.server.sensors.closing import ClosingHand, close_hands  # noqa: E402
 
 
 def closing_inputs(model, obj):

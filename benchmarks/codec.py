@@ -18,7 +18,6 @@ import statistics
 import sys
 import time
 
-
 import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 

@@ -42,7 +42,7 @@
    and grasps are planned (in the tick) about N/3 times a second. N passes when the
    tick rate over the window (from ``stats`` ticks) is >= 54 Hz and the slowest
    viewer gets >= 90 % of the postures the server sent (``stats`` postures_out: each
-   tick, every actor that changed; an actor standing still once a second, DESIGN.md).
+   tick, every actor that changed; an actor standing still once a second, docs/server.md).
    Target: >= 64.
 
 Per N it prints the kept fraction, the server's ``stats`` over the window (frames in,
@@ -415,7 +415,7 @@ def scripted_capacity(ctx, n: int, seconds: float, warmup: float, n_viewers: int
         stop(procs)
     window = viewers["window_s"] or seconds
     per_viewer = [p / window for p in viewers["postures"]]
-    # the server sends, each tick, the posture of every actor that changed (DESIGN.md;
+    # the server sends, each tick, the posture of every actor that changed (docs/server.md;
     # a still actor once a second): the viewers keep up when they get what it sent
     sent = w["server"]["postures_out_per_s"]
     kept = min(per_viewer) / sent if per_viewer and sent > 0 else 0.0

@@ -30,10 +30,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from _common import stop_processes  # noqa: E402
 import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 import zmq  # noqa: E402
+from _common import stop_processes  # noqa: E402
 
 from prehension import protocol  # noqa: E402
 from prehension.glove_daemon.emulators import make_emulator  # noqa: E402

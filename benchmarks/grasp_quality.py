@@ -21,9 +21,9 @@ single_core()
 
 import numpy as np  # noqa: E402
 
-from prehension.server.grasp.pipeline import grasp  # noqa: E402
 from prehension.kinematics.model import build_model  # noqa: E402
 from prehension.objects import make_object  # noqa: E402
+from prehension.server.grasp.pipeline import grasp  # noqa: E402
 
 
 def standard_set():

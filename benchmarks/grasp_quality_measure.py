@@ -1,6 +1,6 @@
 """Time one grasp-quality evaluation (prehension.server.grasp.quality) against the number of contacts.
 
-    /work/venv/bin/python benchmarks/grasp_quality_measure.py [--repeat 41] [--json]
+    .venv/bin/python benchmarks/grasp_quality_measure.py [--repeat 41] [--json]
 
 Contacts are spread over a 4 cm sphere (a fixed seed, so every run scores the same
 grasps). For each contact count and contact model it prints the median and the 90th

@@ -50,10 +50,10 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from prehension.server.ik import ArmIK, arm_chain  # noqa: E402
 from prehension.kinematics.fk import hand_center_pose  # noqa: E402
 from prehension.kinematics.model import build_model  # noqa: E402
 from prehension.kinematics.urdf import to_urdf  # noqa: E402
+from prehension.server.ik import ArmIK, arm_chain  # noqa: E402
 
 SIDE = "right"
 POSITION_TOLERANCE = 1e-3  # metres: the success thresholds, restated here on
@@ -444,7 +444,8 @@ def report(ours: dict, peers: dict, args, n: int) -> str:
         ["warm success (1 deg/joint)", ours["warm_success_pct"], "%", "", ""],
         ["warm 5 mm shift: success / median", f"{ours['warm_shift_success_pct']:.1f} % / {ours['warm_shift_ms']:.4f}",
          "% / ms", "", ""],
-        ["position-only: success / median", f"{ours['position_only_success_pct']:.1f} % / {ours['position_only_ms']:.4f}",
+        ["position-only: success / median",
+         f"{ours['position_only_success_pct']:.1f} % / {ours['position_only_ms']:.4f}",
          "% / ms", "", ""],
     ]
     out = [f"prehension IK benchmark: {n} targets, {args.runs} runs, seed {args.seed}, side {SIDE}",
@@ -456,7 +457,8 @@ def report(ours: dict, peers: dict, args, n: int) -> str:
            f"p90 {ours['cold_p90_ms']:.3f} ms, max {ours['cold_max_ms']:.2f} ms, "
            f"median iterations {ours['cold_iterations_median']:g} (warm {ours['warm_iterations_median']:g})",
            f"batch per run (solves/s): {', '.join(f'{t:,.0f}' for t in ours['batch_per_s_runs'])}",
-           f"worst successful error: {ours['max_position_error_mm']:.3f} mm, {ours['max_orientation_error_deg']:.3f} deg; "
+           f"worst successful error: {ours['max_position_error_mm']:.3f} mm, "
+           f"{ours['max_orientation_error_deg']:.3f} deg; "
            f"reasons {ours['reasons']}"]
     if ours["failed_targets"]:
         out.append(f"failed targets (index): {ours['failed_targets'][:20]}")
@@ -471,7 +473,8 @@ def report(ours: dict, peers: dict, args, n: int) -> str:
         out.append(_common.format_table(["solver", "targets", "success %", "median ms", "ms if solved", "time ratio",
                                          "failed on a limit"], rows))
         out.append("time ratio = peer median / prehension median cold on the same targets ("
-                   + "; ".join(sorted({f"{peers[name]['targets']} targets: {peers[name]['prehension_ms_same_targets']:.4f} ms"
+                   + "; ".join(sorted({f"{peers[name]['targets']} targets: "
+                                       f"{peers[name]['prehension_ms_same_targets']:.4f} ms"
                                        for name in PEER_LABELS if name in peers})) + ")")
         if "urdf_fk_max_deviation" in peers:
             out.append(f"URDF cross-check: pinocchio FK vs ours at 20 random postures, max deviation "

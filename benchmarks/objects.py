@@ -6,7 +6,7 @@ the query time by distance from the surface; and, as a peer, trimesh.proximity
 (closest_point + signed_distance, which use rtree) on the same points, with the ratio and
 the peer's largest deviation from our exact distances.
 
-    /work/venv/bin/python benchmarks/objects.py [--repeats N]
+    .venv/bin/python benchmarks/objects.py [--repeats N]
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-
 
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
@@ -59,7 +58,8 @@ def main() -> int:
         ("frustum", {"bottom_radius": 0.04, "top_radius": 0.02, "height": 0.1}),
         ("frustum (cone)", {"bottom_radius": 0.04, "top_radius": 0.0, "height": 0.1}),
         ("composite (sphere+cylinder)", {"parts": [
-            {"shape": "sphere", "params": {"radius": 0.1}, "pose": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.25], [0, 0, 0, 1]]},
+            {"shape": "sphere", "params": {"radius": 0.1},
+             "pose": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.25], [0, 0, 0, 1]]},
             {"shape": "cylinder", "params": {"radius": 0.05, "height": 0.2}}]}),
     ]
     for label, params in shapes:

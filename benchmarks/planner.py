@@ -20,10 +20,10 @@ single_core()
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
-from prehension.server.grasp.decision import HandMeasures, decide  # noqa: E402
-from prehension.server.grasp.frame import FrameSearch  # noqa: E402
 from prehension.kinematics.model import build_model  # noqa: E402
 from prehension.objects import make_object  # noqa: E402
+from prehension.server.grasp.decision import HandMeasures, decide  # noqa: E402
+from prehension.server.grasp.frame import FrameSearch  # noqa: E402
 
 
 def main() -> int:

@@ -47,9 +47,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-from _common import stop_processes  # noqa: E402
 import msgpack  # noqa: E402
 import zmq  # noqa: E402
+from _common import stop_processes  # noqa: E402
 
 from prehension import protocol  # noqa: E402
 from prehension.protocol import ProtocolError  # noqa: E402
@@ -545,7 +545,8 @@ def main(argv: list[str] | None = None) -> int:
         ]
         for family in list(FAMILIES) + [FRAME_FAMILY]:
             if fam_sub[family]:
-                rows.append(("glove SUB", family, fam_sub[family], "0 (all counted)" if drops == dict(expected) else "?"))
+                rows.append(("glove SUB", family, fam_sub[family],
+                             "0 (all counted)" if drops == dict(expected) else "?"))
         for family in list(FAMILIES) + ["invalid commands"]:
             if fam_cmd[family]:
                 rows.append(("ROUTER", family, fam_cmd[family], "0 (all refused)"))

@@ -1,1 +1,2 @@
-"""Clients of the motion server: web viewer, recorder, renderer, monitor, control."""
+"""Clients of the motion server: subscriber, web viewer, recorder, timeline, exporters, renderer,
+monitor, control (docs/clients.md)."""

@@ -7,9 +7,12 @@ sockets; the rest is pure):
 - ``spec`` — ``scheme:path?key=value`` device specs.
 - ``drivers`` — one interface over serial gloves/trackers, ``sim:`` and ``replay:``.
 - ``calibration`` — raw readings to the 16-value frame; TOML files.
-- ``motion`` — the scripted reach–grasp–release the emulators and ``sim:`` play.
+- ``profiles`` — channel count, raw scale and default flex mapping per device.
+- ``scripted`` — the scripted reach–grasp–release the emulators and ``sim:`` play.
+- ``device_bytes`` — the bytes each device sends (emulators and tests).
 - ``emulators`` — pty emulators of every serial device.
-- ``daemon`` — the publishing loop (ZeroMQ PUB), reconnection, recording.
+- ``daemon`` — the publishing loop (ZeroMQ PUB), reconnection, recording
+  (:mod:`prehension.protocol.recording`).
 """
 
 from __future__ import annotations

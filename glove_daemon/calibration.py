@@ -1,6 +1,6 @@
 """Calibration: raw glove and tracker readings to the 16-value hand frame (pure).
 
-Flexion (DEVICES.md): per flex value, the raw reading of the open hand maps to 0°
+Flexion (docs/glove_daemon.md, "Calibration"): per flex value, the raw reading of the open hand maps to 0°
 and that of the closed fist to 90°, linearly, clamped to [0, 90] (``closed`` may be
 below ``open`` for sensors that read lower when bent). Tracker: positions are
 converted from the tracker's unit to metres, then the tracker→actor transform (4×4,
@@ -96,7 +96,7 @@ class Calibration:
     """Mapping from raw readings to the 16-value frame.
 
     Attributes:
-        channels: (10,) raw channel index of each flex value (DESIGN.md order).
+        channels: (10,) raw channel index of each flex value (the hand frame's order).
         open: (10,) raw readings mapped to 0°.
         closed: (10,) raw readings mapped to 90° (each differs from ``open``).
         tracker_unit: length unit of tracker positions (key of LENGTH_UNITS).

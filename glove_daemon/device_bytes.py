@@ -1,6 +1,7 @@
 """The bytes each device sends (pure): used by the emulators and by the tests.
 
-Where DEVICES.md leaves a field unspecified (the 5DT checksums) these encoders fill
+Where the byte formats (docs/glove_daemon.md, "Byte formats") leave a field unspecified
+(the 5DT checksums) these encoders fill
 it with a simple sum; parsers never check it.
 """
 

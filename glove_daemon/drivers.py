@@ -31,7 +31,6 @@ import numpy as np
 from prehension.glove_daemon import profiles
 from prehension.glove_daemon.calibration import PalmSample, rotation_from_angles, rotation_from_quaternion
 from prehension.glove_daemon.errors import DeviceUnavailable, SpecError
-from prehension.glove_daemon.scripted import reach_grasp_release
 from prehension.glove_daemon.packetizers import (
     CyberGlovePacketizer,
     FastrakPacketizer,
@@ -41,6 +40,7 @@ from prehension.glove_daemon.packetizers import (
     Report,
     TextPacketizer,
 )
+from prehension.glove_daemon.scripted import reach_grasp_release
 from prehension.glove_daemon.spec import GLOVE_SCHEMES, TRACKER_SCHEMES, DeviceSpec
 
 __all__ = ["Reading", "Driver", "SerialDriver", "FiveDT16Driver", "FiveDT5Driver", "CyberGloveDriver",

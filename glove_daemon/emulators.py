@@ -1,4 +1,4 @@
-"""Device emulators on a pty pair: each speaks one device's bytes (DEVICES.md).
+"""Device emulators on a pty pair: each speaks one device's bytes (docs/glove_daemon.md).
 
 An emulator opens ``os.openpty()``, keeps the master side and offers the slave's
 ``/dev/pts/N`` name (or a symlink to it, ``link``) for a driver to open exactly like

@@ -1,6 +1,6 @@
 """Pure packetizers: a serial byte stream in, raw device reports out (sans-I/O).
 
-One class per device family (byte formats in DEVICES.md). A packetizer is fed bytes
+One class per device family (docs/glove_daemon.md, "Byte formats"). A packetizer is fed bytes
 in any chunking — one byte at a time works — together with the time the chunk was
 read, and returns the complete reports found so far. It never raises on bad bytes:
 anything that is not a valid report is dropped and counted in ``rejects`` by reason,

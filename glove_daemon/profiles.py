@@ -1,7 +1,7 @@
 """What each glove or tracker reports: channel count, raw scale, default flex mapping.
 
 Pure data. A calibration file can override the flex mapping (``channels``) when a
-glove's sensor order differs from the documented default (DEVICES.md).
+glove's sensor order differs from the documented default (docs/glove_daemon.md).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ class DeviceProfile:
         name: driver scheme (``5dt16``, ``cyberglove``…).
         channels: number of raw glove channels per reading (0 for a tracker only).
         raw_range: (lowest, highest) raw value of a flex channel, device units.
-        flex_channels: 10 indices into the raw channels, in DESIGN.md order (thumb
+        flex_channels: 10 indices into the raw channels, in the hand frame's order (thumb
             proximal, thumb distal, index proximal, … pinky distal).
         palm: readings carry a palm position and orientation.
         length_unit: unit of palm positions, a key of :data:`LENGTH_UNITS`.

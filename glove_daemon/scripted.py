@@ -25,7 +25,7 @@ _OPEN = np.full(10, 0.05)
 
 @dataclass(frozen=True, slots=True)
 class HandPose:
-    """flexion: (10,) fractions 0 (straight) … 1 (fully bent), DESIGN.md order;
+    """flexion: (10,) fractions 0 (straight) … 1 (fully bent), the hand frame's order;
     position: (3,) metres; angles: (3,) azimuth, elevation, roll in degrees (Z-Y-X)."""
 
     flexion: np.ndarray

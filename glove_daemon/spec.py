@@ -2,7 +2,7 @@
 
 Examples: ``5dt16:/dev/ttyUSB0?baud=19200``, ``cyberglove:/dev/ttyS0?sensors=22``,
 ``fastrak:/dev/ttyUSB1?station=2``, ``text:/dev/ttyACM0?values=16``,
-``sim:?rate=60``, ``replay:session.hand?speed=2``. The options each scheme accepts
+``sim:?rate=60``, ``replay:session.rec?speed=2``. The options each scheme accepts
 are listed in :data:`OPTIONS`; an unknown scheme or option is a SpecError.
 """
 

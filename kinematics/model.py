@@ -241,7 +241,8 @@ def _build_side(b: _Builder, side: str, H: float, L: float) -> None:
              pos(wrist + u * palm_len / 2 + r * 0.01 * B))
 
 
-def _phalanx_sensors(b: _Builder, finger: str, carriers, joints, segments, ends, base_radius: float, direction, pos) -> None:
+def _phalanx_sensors(b: _Builder, finger: str, carriers, joints, segments, ends, base_radius: float,
+                     direction, pos) -> None:
     """Two sensors per phalanx, carried by that phalanx's joint: one at its middle and one
     at its distal end (the next joint's center, or just inside the fingertip)."""
     for k in range(3):

@@ -3,7 +3,7 @@
 Every object has a world pose and answers, for a batch of sphere centres at once, signed
 distance, closest surface point and outward normal (:meth:`SolidObject.query`); it gives a
 mesh for viewers and its faces' visibility from a viewpoint. Build objects from the wire
-form (DESIGN.md: shape + params + pose) with :func:`make_object`.
+form (shape + params + pose, docs/objects.md) with :func:`make_object`.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def make_object(shape: str, params: Mapping[str, Any], pose: Any = None, *, _dep
 
     shape  : one of SHAPES ("cube", "box", "sphere", "cylinder", "frustum", "mesh",
              "composite").
-    params : per DESIGN.md: cube {size}, box {extents: [x, y, z]}, sphere {radius},
+    params : per docs/objects.md: cube {size}, box {extents: [x, y, z]}, sphere {radius},
              cylinder {radius, height}, frustum {bottom_radius, top_radius, height},
              mesh {path} or {vertices, faces}, composite {parts: [{shape, params, pose}]};
              lengths in metres.

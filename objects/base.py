@@ -270,7 +270,7 @@ class SolidObject:
 
     # -- wire form ------------------------------------------------------------------------
     def to_params(self) -> dict[str, Any]:
-        """The shape's params as plain JSON/msgpack-able values (DESIGN.md ``scene``)."""
+        """The shape's params as plain JSON/msgpack-able values (the ``scene`` message, docs/protocol.md)."""
         raise NotImplementedError
 
     def describe(self) -> dict[str, Any]:

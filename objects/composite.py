@@ -8,7 +8,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import trimesh
 
-from prehension.objects.base import ObjectError, SolidObject, SurfaceQuery, check_keys, check_pose, check_points
+from prehension.objects.base import ObjectError, SolidObject, SurfaceQuery, check_keys, check_points, check_pose
 
 # Nesting composites is allowed but bounded, so a self-similar description cannot recurse
 # without end.

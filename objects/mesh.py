@@ -456,7 +456,8 @@ class MeshObject(SolidObject):
             "vertices": np.asarray(mesh.vertices).tolist(), "faces": np.asarray(mesh.faces).tolist()}
         self._proximity = TriangleProximity(self._mesh)
         self._bounds = np.array(self._mesh.bounds, dtype=np.float64)
-        self._radius = float(np.linalg.norm(self._mesh.vertices - 0.5 * (self._bounds[0] + self._bounds[1]), axis=1).max())
+        centre = 0.5 * (self._bounds[0] + self._bounds[1])
+        self._radius = float(np.linalg.norm(self._mesh.vertices - centre, axis=1).max())
         self._obb: tuple[np.ndarray, np.ndarray] | None = None
 
     @classmethod

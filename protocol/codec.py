@@ -13,7 +13,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import msgpack
-
 import numpy as np
 
 from prehension.protocol.errors import DecodeError, MessageTooLarge, ValidationError

@@ -1,16 +1,16 @@
 """The command channel (server ROUTER, clients REQ/DEALER): Request and Reply.
 
 A command travels as ONE payload frame after the ZeroMQ envelope (the sockets handle
-the envelope; this module sees only the payload bytes). Wire maps (DESIGN.md):
+the envelope; this module sees only the payload bytes). Wire maps (docs/protocol.md):
 
     request: {"v": 1, "type": "request", "id": any, "cmd": str, <command fields>...}
     reply:   {"v": 1, "type": "reply", "id": same, "ok": true,  "result": {...}}
              {"v": 1, "type": "reply", "id": same, "ok": false,
               "error": {"code": str, "message": str}}
 
-Command fields sit at the top level of the request map, as DESIGN.md shows them;
+Command fields sit at the top level of the request map, as docs/protocol.md shows them;
 :class:`Request` gathers them into ``args``. ``type`` is written by the encoder but
-optional when reading (DESIGN.md's own example omits it). Decoding a request checks
+optional when reading (hand-written clients may omit it). Decoding a request checks
 only the envelope (``v``, ``id``, ``cmd``, every value finite and bounded); the server
 checks each command's own fields.
 """

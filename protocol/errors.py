@@ -2,7 +2,7 @@
 
 Every failure of :func:`protocol.decode` (and of building a message from bad values)
 is a :class:`ProtocolError`. ``code`` is what the server puts in an error reply
-(DESIGN.md: ``bad_request``, ``unsupported_version``); ``reason`` is a finer tag for
+(docs/protocol.md, "Errors": ``bad_request``, ``unsupported_version``); ``reason`` is a finer tag for
 rejection counters and logs (``too_large``, ``bad_msgpack``, ``missing_key``, ...);
 ``field`` names the offending key path when there is one (``"values"``,
 ``"objects[2].pose"``).

@@ -231,7 +231,8 @@ def grasp_lines(name: str, summary: Path) -> list[str]:
     for e in json.loads(summary.read_text())["events"]:
         if e.get("kind") == "grasped":
             eps = e.get("epsilon")
-            lines.append(f"{name:24s} t={e['time']:5.2f} s  {e['actor']:6s} {e['object']:18s} {e.get('strategy') or '-':8s}"
+            lines.append(f"{name:24s} t={e['time']:5.2f} s  {e['actor']:6s} {e['object']:18s} "
+                         f"{e.get('strategy') or '-':8s}"
                          f" contacts {e.get('contacts')!s:>3s}  holds {e.get('holds')!s:5s}  epsilon {eps or 0:.3f}")
     return lines
 
@@ -258,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
             recordings: dict[str, Path] = {}
             for example in EXAMPLES:
                 stem = Path(example.file).stem
-                if not (want(stem) or any(want(s.name) for s in example.shots) or (want("readme") and stem == README_GIF[0])):
+                if not (want(stem) or any(want(s.name) for s in example.shots)
+                        or (want("readme") and stem == README_GIF[0])):
                     continue
                 print(f"running {example.file}", file=sys.stderr)
                 recordings[stem] = run_scenario(ROOT / "examples" / example.file, work / stem)
@@ -282,8 +284,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"running {file.name}", file=sys.stderr)
                 recording = run_scenario(file, work / f"grasp_{strategy}")
                 grasps += grasp_lines(f"grasp_{strategy}", work / f"grasp_{strategy}" / "summary.json")
-                shot = Shot(f"grasp_{strategy}", (-1,), view=(30, -100), look=GRASP_LOOK.get(strategy, GRASP_LOOK[None]),
-                            size=(480, 420))
+                shot = Shot(f"grasp_{strategy}", (-1,), view=(30, -100),
+                            look=GRASP_LOOK.get(strategy, GRASP_LOOK[None]), size=(480, 420))
                 written.append(render_shot(recording, shot, args.out, work))
             if want("profiles"):
                 target = args.out / "gallery_profiles.png"

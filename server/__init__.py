@@ -1,1 +1,2 @@
-"""The motion server: human model, IK, planner, sensors, motion, scene (pure) and the ZeroMQ service."""
+"""The motion server: planner, IK, sensors, live hands, motion, scene (pure), the service's
+rules (``engine``) and its ZeroMQ shell (``service``); docs/server.md."""

@@ -22,7 +22,6 @@ a broken contract (NaN, wrong shape) raises :class:`IKError`.
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 from functools import lru_cache
 

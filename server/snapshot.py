@@ -36,9 +36,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from prehension.kinematics.model import SIDES
 from prehension.protocol import commands as cs
 from prehension.server.errors import REQUEST_ERRORS, ServerError
-from prehension.kinematics.model import SIDES
 
 log = logging.getLogger(__name__)
 
@@ -184,7 +184,6 @@ def restore(scene, snapshot: Mapping[str, Any]) -> Restored:
     depends on it; the rest comes back. Raises SnapshotError if ``snapshot`` is not a
     snapshot of this version or the scene is not empty.
     """
-    from prehension.server.scene import SceneError
 
     check_snapshot(snapshot)
     if scene.actors or scene.objects:

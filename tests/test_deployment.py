@@ -60,7 +60,8 @@ def _load_docker_compose(path: Path) -> dict[str, Any] | None:
         # Debian's docker-compose (v1) is Python with PyYAML: let that interpreter
         # turn the normalised YAML into JSON.
         interpreter = first[2:].decode().split()
-        conv = subprocess.run(interpreter + ["-c", "import json, sys, yaml; json.dump(yaml.safe_load(sys.stdin), sys.stdout)"],
+        script = "import json, sys, yaml; json.dump(yaml.safe_load(sys.stdin), sys.stdout)"
+        conv = subprocess.run(interpreter + ["-c", script],
                               input=proc.stdout, capture_output=True, text=True, timeout=60)
         assert conv.returncode == 0, conv.stderr
         return json.loads(conv.stdout)

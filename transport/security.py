@@ -29,8 +29,8 @@ import logging
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from urllib.parse import urlsplit
 from typing import Any
+from urllib.parse import urlsplit
 
 from prehension.transport.errors import BindError, KeysError
 

@@ -10,8 +10,8 @@ import argparse
 import os
 import sys
 
-from prehension.options import add_key_arguments
 from prehension.cli import CliError, positive_float, print_json
+from prehension.options import add_key_arguments
 
 DEFAULT_SERVER = "tcp://127.0.0.1:7303"
 DEFAULT_TIMEOUT = 10.0
@@ -75,9 +75,9 @@ def _own_options(args: argparse.Namespace) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     from prehension import protocol
     from prehension.clients.control import ControlError, NoReply, jsonable, parse_field_args, send_request
+    from prehension.protocol.commands import CommandError, parse_command
     from prehension.transport.client_keys import load_client_keys
     from prehension.transport.security import KeysError
-    from prehension.protocol.commands import CommandError, parse_command
 
     tokens = _own_options(args)
     try:

@@ -27,7 +27,8 @@ DEFAULT_SCENARIO = "examples/give_and_back.toml"
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, metavar="FILE",
                         help=f"scenario to run (default {DEFAULT_SCENARIO})")
-    parser.add_argument("--headless", action="store_true", help="no web page: record, render a GIF, write a summary, exit")
+    parser.add_argument("--headless", action="store_true",
+                        help="no web page: record, render a GIF, write a summary, exit")
     parser.add_argument("--out", default="out/demo", metavar="DIR", help="where --headless writes (default out/demo)")
     parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
                         help="stop after S seconds (default: the scenario's length with --headless, else until Ctrl-C)")
@@ -148,8 +149,8 @@ def _finish_headless(procs: _Procs, out: Path, stats: dict, scenario: Path) -> N
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=10)
     print("      rendering the GIF", flush=True)
-    subprocess.run([sys.executable, "-m", "prehension", "render", str(out / "demo.rec"), "--out", str(out / "demo.gif")],
-                   check=False)
+    subprocess.run([sys.executable, "-m", "prehension", "render", str(out / "demo.rec"),
+                    "--out", str(out / "demo.gif")], check=False)
     summary = {"scenario": str(scenario), "stats": stats,
                "files": sorted(p.name for p in out.iterdir())}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))

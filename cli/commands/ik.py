@@ -30,8 +30,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from prehension.server.ik import ArmIK, IKError, pose_from
     from prehension.kinematics.spatial import matrix_to_quat, matrix_to_rpy, quat_to_matrix, rpy_to_matrix
+    from prehension.server.ik import ArmIK, IKError, pose_from
 
     model = build(args)
     if args.rpy is not None:

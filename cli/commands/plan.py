@@ -11,7 +11,8 @@ SHAPES = ("cube", "box", "sphere", "cylinder", "frustum", "mesh")
 
 
 def add_object_arguments(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("object (metres, degrees; in the world frame, the actor stands at the origin facing +X)")
+    g = parser.add_argument_group(
+        "object (metres, degrees; in the world frame, the actor stands at the origin facing +X)")
     g.add_argument("--shape", choices=SHAPES, required=True)
     g.add_argument("--size", type=positive_float, help="cube edge")
     g.add_argument("--extents", type=positive_float, nargs=3, metavar=("X", "Y", "Z"), help="box extents")
@@ -23,10 +24,13 @@ def add_object_arguments(parser: argparse.ArgumentParser) -> None:
                    help="object centre (default: 40 cm in front of the right shoulder, at 57 %% of the actor's height)")
     g.add_argument("--rpy", type=finite_float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("R", "P", "Y"),
                    help="object orientation, degrees (R = Rz Ry Rx)")
-    g.add_argument("--pose", type=finite_float, nargs=16, metavar="M", help="full 4x4 pose, row-major (overrides --position/--rpy)")
+    g.add_argument("--pose", type=finite_float, nargs=16, metavar="M",
+                   help="full 4x4 pose, row-major (overrides --position/--rpy)")
     g.add_argument("--part", help="frustum 'thin' or 'thick'")
-    parser.add_argument("--actor-height", type=positive_float, default=1.75, metavar="M", help="actor stature (default 1.75)")
-    parser.add_argument("--hand-length", type=positive_float, default=None, metavar="M", help="hand length (default 0.108 x height)")
+    parser.add_argument("--actor-height", type=positive_float, default=1.75, metavar="M",
+                        help="actor stature (default 1.75)")
+    parser.add_argument("--hand-length", type=positive_float, default=None, metavar="M",
+                        help="hand length (default 0.108 x height)")
     parser.add_argument("--hands", choices=("auto", "left", "right", "both"), default="auto")
 
 
@@ -55,11 +59,11 @@ def build_scene(args: argparse.Namespace):
     """(model, object, decision measures) from the parsed arguments; CliError on bad input."""
     import numpy as np
 
+    from prehension.kinematics.model import build_model
+    from prehension.kinematics.spatial import rpy_to_matrix
+    from prehension.objects import make_object
     from prehension.server.errors import REQUEST_ERRORS
     from prehension.server.grasp.decision import HandMeasures
-    from prehension.kinematics.model import build_model
-    from prehension.objects import make_object
-    from prehension.kinematics.spatial import rpy_to_matrix
 
     try:
         model = build_model(args.actor_height, args.hand_length)

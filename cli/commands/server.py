@@ -19,7 +19,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                           "publishes model/, posture/, scene and event messages, and takes commands "
                           "(see docs/commands.md). Stop with Ctrl-C or SIGTERM.")
     parser.add_argument("--config", metavar="FILE", help="TOML file with any of the options below "
-                        "(bind_pub, bind_cmd, rate, scenario, snapshot, insecure, keys, low_latency, [gloves] name = endpoint)")
+                        "(bind_pub, bind_cmd, rate, scenario, snapshot, insecure, keys, low_latency, "
+                        "[gloves] name = endpoint)")
     parser.add_argument("--bind-pub", metavar="ENDPOINT", help="PUB socket (default tcp://127.0.0.1:7302)")
     parser.add_argument("--bind-cmd", metavar="ENDPOINT", help="ROUTER socket for commands (default tcp://127.0.0.1:7303)")
     parser.add_argument("--glove", action="append", default=[], metavar="NAME=ENDPOINT",
@@ -128,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
         scenario = None
     if scenario is not None:
         text = Path(settings["scenario"]).read_text()
-        reply = service.handle(protocol.Request(0, "run_scenario", {"scenario": text, "filename": settings["scenario"]}))
+        reply = service.handle(protocol.Request(0, "run_scenario",
+                                                {"scenario": text, "filename": settings["scenario"]}))
         if reply is None or not reply.ok:
             raise CliError(f"scenario refused: {reply.error.message if reply else 'no reply'}")
     try:
@@ -142,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: service.stop())
     signal.signal(signal.SIGINT, lambda *_: service.stop())
     print(f"motion server: publishing on {service.pub_endpoint}, commands on {service.cmd_endpoint}, "
-          f"{settings['rate']:g} Hz, {'CURVE keys ' + settings['keys'] if keys else 'no keys'}, gloves: {', '.join(f'{k}={v}' for k, v in settings['gloves'].items()) or 'none'}"
+          f"{settings['rate']:g} Hz, {'CURVE keys ' + settings['keys'] if keys else 'no keys'}, "
+          f"gloves: {', '.join(f'{k}={v}' for k, v in settings['gloves'].items()) or 'none'}"
           + (f", snapshot {settings['snapshot']} ({'restored ' + restored.summary() if restored else 'new'})"
              if settings["snapshot"] else "")
           + (", low latency (idle CPUs kept awake)" if qos else ""), file=sys.stderr, flush=True)

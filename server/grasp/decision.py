@@ -25,11 +25,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-
 from prehension.kinematics import anthropometry as A
-from prehension.server.errors import ServerError
 from prehension.kinematics.model import ActorModel
 from prehension.objects.bounds import bounding_primitive
+from prehension.server.errors import ServerError
 
 #: Fraction of hand length: the largest object one hand holds (~8.5 cm for a 19 cm
 #: hand). Measured on our own hand model: one-hand wraps reach force closure up to a

@@ -24,14 +24,14 @@ from functools import lru_cache
 
 import numpy as np
 
-from prehension.objects.bounds import bounding_object, bounding_primitive
-from prehension.server.grasp.decision import GraspDecision
-from prehension.server.ik import ArmIK, IKResult
-from prehension.server.sensors.proximity import spheres_collide
-from prehension.server.kernels.fk import forward_kinematics_one
 from prehension.kinematics.fk import sensor_spheres
 from prehension.kinematics.model import PREFIX, ActorModel
+from prehension.objects.bounds import bounding_object, bounding_primitive
+from prehension.server.grasp.decision import GraspDecision
 from prehension.server.grasp.strategies import get_strategy, preshape
+from prehension.server.ik import ArmIK, IKResult
+from prehension.server.kernels.fk import forward_kinematics_one
+from prehension.server.sensors.proximity import spheres_collide
 
 #: Metres per radian in the candidate cost (paper: weighted translation + rotation).
 ROTATION_WEIGHT = 0.10
@@ -391,7 +391,8 @@ class FrameSearch:
     def _solve(self, frame: GraspFrame, q: np.ndarray) -> GraspFrame:
         target = np.linalg.inv(self.base) @ frame.pose
         result = self._ik[frame.side].solve(target, q)
-        return GraspFrame(frame.side, frame.pose, frame.retreat, frame.cost, frame.thumb_visible, result.success, result)
+        return GraspFrame(frame.side, frame.pose, frame.retreat, frame.cost, frame.thumb_visible,
+                          result.success, result)
 
     def _first_reachable(self, frames, q, check_ik) -> list[GraspFrame]:
         if not check_ik:

@@ -16,8 +16,8 @@ from typing import Mapping
 
 import numpy as np
 
-from prehension.server.errors import ServerError
 from prehension.kinematics.model import FINGER_NAMES, PREFIX, ActorModel
+from prehension.server.errors import ServerError
 
 STRATEGY_NAMES = ("pinch", "tripod", "lateral", "wrap", "disk")
 ALL_FINGERS = ("thumb",) + FINGER_NAMES

@@ -29,7 +29,7 @@ CONVERGED, STALLED, ITERATION_LIMIT = 0, 1, 2
 
 
 class ArmTables(NamedTuple):
-    """One side's 11-DOF arm (``prehension.server.ik.ArmChain``): ``dofs`` (11,) int64
+    """One side's 11-DOF arm (built by ``prehension.server.ik.arm_chain``): ``dofs`` (11,) int64
     indices into the actor's DOF vector; ``offsets``, ``axes`` (11, 3) per joint in the
     previous joint's frame (metres, unit); the hand center's ``tool_offset`` (3,) and
     ``tool_rotation`` (3, 3) in the last joint's frame; ``lower``, ``upper``,

@@ -112,7 +112,7 @@ class LiveTables(NamedTuple):
 def _group_centres(hand, wrist_R, wrist_p, q_deg, chain, own, R, P, out):
     """Centres (len(own), 3) of the sensors ``own`` of ``hand`` (HandTables) for posture
     ``q_deg`` (n,) degrees, computing only the subtree joints in ``chain`` (ascending:
-    parents first), with ``hand_kernel``'s joint and sensor placement."""
+    parents first), with ``kernels.hand``'s joint and sensor placement."""
     parent, offsets, axes, dof = hand.parent, hand.offsets, hand.axes, hand.dof
     sensor_joint, sensor_offset = hand.sensor_joint, hand.sensor_offset
     for c in range(chain.shape[0]):
@@ -135,7 +135,7 @@ def _group_centres(hand, wrist_R, wrist_p, q_deg, chain, own, R, P, out):
 @njit(cache=True)
 def _primitive_distance(kind, prm, pose, wx, wy, wz, res):
     """Signed distance of the world point (wx, wy, wz) to a primitive at ``pose``, as
-    ``primitive_kernel.query`` computes it (world → local, then the local query)."""
+    ``kernels.primitives.query`` computes it (world → local, then the local query)."""
     x, y, z = to_local(pose, wx, wy, wz)
     _local(kind, prm, x, y, z, res)
     return res[0]

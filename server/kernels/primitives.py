@@ -184,7 +184,7 @@ def offer(gaps, best, points, normals, g, code, pt, nrm):
 
 @njit(cache=True)
 def offer_partners(c_side, c_other, r_other, g, partner, code_base, gaps, best, points, normals):
-    """Offer each sensor its closest partner sensor (from ``hand_kernel.pair_gaps``):
+    """Offer each sensor its closest partner sensor (from ``kernels.hand.pair_gaps``):
     gap g (k, m), partner (k, m) index into c_other (k, mo, 3) or -1; the contact is the
     partner's surface point toward us and the normal points from the partner to us."""
     k, m = gaps.shape

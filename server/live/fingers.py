@@ -1,5 +1,5 @@
 """Live-driven hands (a glove): fingers move toward the glove's flexion only as far as
-their sensors stay out of everything (DESIGN.md: approach, then contact with glove
+their sensors stay out of everything (docs/server.md: approach, then contact with glove
 flexion blocked by contacts). Pure functions on an :class:`~prehension.server.scene.actors.Actor`.
 
 Speed (docs/performance.md): this runs for every glove frame, so the per-finger work is

@@ -4,7 +4,7 @@ Pure: the service calls it for every frame of an attached glove.
 
 * Palm (values 10–15): position x, y, z in metres and azimuth, elevation, roll in
   degrees (Z-Y-X), already in the actor's body frame when the glove daemon's
-  calibration holds the tracker→actor transform (DEVICES.md); the actor's base pose
+  calibration holds the tracker→actor transform (docs/glove_daemon.md); the actor's base pose
   takes it to the world. A configurable ``palm_offset`` (4, 4) maps the tracked palm
   frame to the hand-center frame (identity by default: the tracker sits on the palm).
 * Flexion (values 0–9): per finger, sensor 1 drives fl1 and sensor 2 drives fl2; a
@@ -23,13 +23,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from prehension.server.errors import ServerError
 from prehension.kinematics.model import FINGER_NAMES, LIMITS_DEG
 from prehension.kinematics.spatial import rpy_to_matrix
+from prehension.server.errors import ServerError
 from prehension.server.kernels.glove import GloveTables, glove_goal
 
 FL3_PER_FL2 = 2.0 / 3.0
-FINGER_ORDER = ("thumb",) + FINGER_NAMES  # the glove frame's order (DESIGN.md)
+FINGER_ORDER = ("thumb",) + FINGER_NAMES  # the glove frame's order (docs/glove_daemon.md)
 
 
 class GloveMappingError(ServerError):
@@ -115,7 +115,8 @@ class GloveMapping:
     # few microseconds where numpy's per-call overhead costs tens.
 
     def _target(self, v: list[float], base: np.ndarray) -> np.ndarray:
-        (r0, r1, r2), (r3, r4, r5), (r6, r7, r8) = rpy_to_matrix(v[15], v[14], v[13]).tolist()  # roll, elevation, azimuth
+        # rpy_to_matrix(roll, pitch, yaw) = (roll, elevation, azimuth)
+        (r0, r1, r2), (r3, r4, r5), (r6, r7, r8) = rpy_to_matrix(v[15], v[14], v[13]).tolist()
         palm = np.array([[r0, r1, r2, v[10]], [r3, r4, r5, v[11]], [r6, r7, r8, v[12]], [0.0, 0.0, 0.0, 1.0]])
         target = np.asarray(base, float) @ palm
         return target if self._identity_offset else target @ self.palm_offset

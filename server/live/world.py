@@ -196,8 +196,8 @@ class WorldPack:
 def _other_hands(model, sides: tuple[str, ...], width: int) -> np.ndarray:
     """(width,) bool, read-only: the contact sensors of ``model``'s hands not in ``sides``."""
     from prehension.kinematics.model import SIDES
-    from prehension.server.scene.actors import EXCLUDED_SENSOR
     from prehension.server.live.fingers import side_sensor_index
+    from prehension.server.scene.actors import EXCLUDED_SENSOR
 
     mask = np.zeros(width, bool)
     contact = np.array([not n.endswith(EXCLUDED_SENSOR) for n in model.sensor_names])

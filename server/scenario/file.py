@@ -298,7 +298,8 @@ class _Builder:
         elif isinstance(command, MoveObject):
             if command.name not in self.objects:  # only objects move this way, not bodies
                 raise self.fail(self.lines.key_in(block, "timeline", "name"),
-                                f"{label}: unknown object {command.name!r} (not declared in [[objects]] or added earlier)")
+                                f"{label}: unknown object {command.name!r} "
+                                "(not declared in [[objects]] or added earlier)")
         elif isinstance(command, (Grasp, Release)):
             actor("actor", command.actor)
             if command.object is not None:
@@ -323,7 +324,8 @@ class _Builder:
             return None
         rate = data["rate"]
         if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not (0 < rate <= MAX_RATE):
-            raise self.fail(self.lines.top_key("rate"), f"'rate' must be a number of Hz in (0, {MAX_RATE:g}], got {rate!r}")
+            raise self.fail(self.lines.top_key("rate"),
+                            f"'rate' must be a number of Hz in (0, {MAX_RATE:g}], got {rate!r}")
         return float(rate)
 
     def _duration(self, data: Mapping[str, Any], timeline: list[tuple[float, Command]]) -> float:

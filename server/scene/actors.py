@@ -10,14 +10,14 @@ from typing import Any
 import numpy as np
 
 from prehension import protocol
+from prehension.kinematics.fk import Frames
+from prehension.kinematics.model import PREFIX, SIDES, ActorModel
+from prehension.objects import SolidObject, make_object
 from prehension.server.errors import RequestError
 from prehension.server.grasp.frame import FrameSearch
 from prehension.server.ik import ArmIK
 from prehension.server.kernels.fk import actor_state
-from prehension.kinematics.fk import Frames
-from prehension.kinematics.model import PREFIX, SIDES, ActorModel
 from prehension.server.motion import JointTrajectory
-from prehension.objects import SolidObject, make_object
 
 #: Palm-as-frustum radii over the half diagonal of the palm's length x thickness section:
 #: >= 1 so the frustum encloses the palm box and a hand closing on it stays outside.
@@ -121,7 +121,7 @@ class Actor:
         self.version += 1
 
     def set_state(self, q: np.ndarray, state: tuple) -> None:
-        """Take a posture and its state computed elsewhere (``fk_kernel._state``'s tuple:
+        """Take a posture and its state computed elsewhere (``server.kernels.fk.state``'s tuple:
         rotations, positions, spheres, volume poses, volume spheres, bound), as
         :meth:`refresh` would have computed them."""
         rot, pos, spheres, vols, vsph, bound = state

@@ -25,12 +25,12 @@ from typing import Sequence
 import numpy as np
 
 from prehension.kinematics.model import FINGER_NAMES, ActorModel
+from prehension.server.grasp.strategies import Strategy, closing_rates
 from prehension.server.kernels import hand as hand_kernel
 from prehension.server.kernels import primitives as primitive_kernel
 from prehension.server.kernels.fk import forward_kinematics_one
 from prehension.server.sensors.hand import hand_kinematics, hand_sensor_centres
 from prehension.server.sensors.proximity import offer_to_spheres
-from prehension.server.grasp.strategies import Strategy, closing_rates
 
 #: A sensor is active when its gap to something is at most this (metres).
 TOUCH_DISTANCE = 0.5e-3
@@ -184,7 +184,8 @@ def close_hands(hands: Sequence[ClosingHand], objects: Sequence = (), object_nam
     Returns each hand's final posture, contacts and why each closing DOF stopped.
     """
     work = [_Hand(i, h) for i, h in enumerate(hands)]
-    names = list(object_names) if object_names is not None else [getattr(o, "name", f"object{i}") for i, o in enumerate(objects)]
+    names = (list(object_names) if object_names is not None
+             else [getattr(o, "name", f"object{i}") for i, o in enumerate(objects)])
     static = np.zeros((0, 4)) if static_spheres is None else np.asarray(static_spheres, float).reshape(-1, 4)
     static_labels = list(static_names) if static_names is not None else [f"static{i}" for i in range(len(static))]
     pair_mask = _sensor_pairs(work)

@@ -40,7 +40,7 @@ def test_text_once_shows_actor_phase_and_holds(free_tcp_port):
             proc.kill()
         pub.close(0)
     assert proc.returncode == 0, err
-    line = [l for l in out.splitlines() if l.startswith("ann")][0]
+    line = [row for row in out.splitlines() if row.startswith("ann")][0]
     assert "holding cup (wrap)" in line and line.rstrip().endswith("cup  (no model yet)")
     hz = float(line.split()[1])
     # published at up to 50 Hz (less on a loaded machine): a rate was measured, and not

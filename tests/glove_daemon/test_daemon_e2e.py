@@ -3,7 +3,7 @@
 Emulators run in this process (threads on real pty pairs); the daemon is started with
 ``python -m prehension glove``; a SUB socket on 127.0.0.1 receives the frames. The
 expected values are computed here from the raw bytes the emulator sent, with the
-DEVICES.md mapping written out independently of the library.
+docs/glove_daemon.md "Byte formats" mapping written out independently of the library.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from tests.support.processes import ROOT, cli_env
 
 pytestmark = pytest.mark.e2e
 
-# DESIGN.md order (thumb 1, 2, index 1, 2, ...) -> raw channel, and full raw scale.
+# docs/glove_daemon.md "The frame" order (thumb 1, 2, index 1, 2, ...) -> raw channel, and full raw scale.
 FLEX = {
     "5dt16": ([0, 1, 3, 4, 6, 7, 9, 10, 12, 13], 0.0, 4095.0),
     "5dt5": ([0, 0, 1, 1, 2, 2, 3, 3, 4, 4], 0.0, 255.0),
@@ -293,7 +293,8 @@ def test_calibrate_command_writes_a_usable_file(tmp_path):
     closed_pose = HandPose(np.linspace(0.5, 0.9, 10), np.zeros(3), np.zeros(3))
     with make_emulator("text", rate=100) as em:
         em.hold(open_pose)
-        proc = subprocess.Popen([sys.executable, "-m", "prehension", "glove", "calibrate", "--device", f"text:{em.port}",
+        proc = subprocess.Popen([sys.executable, "-m", "prehension", "glove", "calibrate",
+                                 "--device", f"text:{em.port}",
                                  "-o", str(out), "--open-seconds", "0.8", "--closed-seconds", "0.8"],
                                 stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=cli_env(), cwd=ROOT)
         try:
@@ -392,7 +393,8 @@ def test_calibrate_prompts_and_waits_for_enter(tmp_path):
     open_pose = HandPose(np.full(10, 0.2), np.zeros(3), np.zeros(3))
     closed_pose = HandPose(np.full(10, 0.8), np.zeros(3), np.zeros(3))
     with make_emulator("5dt16", rate=50) as em:
-        proc = subprocess.Popen([sys.executable, "-m", "prehension", "glove", "calibrate", "--device", f"5dt16:{em.port}",
+        proc = subprocess.Popen([sys.executable, "-m", "prehension", "glove", "calibrate",
+                                 "--device", f"5dt16:{em.port}",
                                  "-o", str(out), "--seconds", "0.4"],
                                 stdin=subprocess.PIPE, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
                                 env=cli_env(), cwd=ROOT)

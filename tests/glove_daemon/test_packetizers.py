@@ -39,7 +39,8 @@ def byte_by_byte(p, data: bytes):
 # -- golden bytes ----------------------------------------------------------------------
 
 def test_5dt16_golden_packet():
-    pkt = bytes.fromhex("3c44" + "0000 0fff 0800 0001 0002 0003 0004 0005 0006 0007 0008 0009 000a 000b 000c 0abc".replace(" ", "")
+    pkt = bytes.fromhex("3c44" + ("0000 0fff 0800 0001 0002 0003 0004 0005 0006 0007 0008 0009 000a 000b 000c 0abc"
+                                  .replace(" ", ""))
                         + "00" + "3e")
     assert len(pkt) == 36
     p = FiveDT16Packetizer()

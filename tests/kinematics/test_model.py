@@ -54,7 +54,8 @@ def test_hand_length_scales_only_the_hand():
     np.testing.assert_allclose(a.joint_offset[jb] / 0.18, b.joint_offset[jb] / 0.20)
 
 
-@pytest.mark.parametrize("height,hand", [(-1, None), (0, None), (float("nan"), None), (9, None), (1.75, 0.01), (1.75, float("inf"))])
+@pytest.mark.parametrize("height,hand", [(-1, None), (0, None), (float("nan"), None), (9, None), (1.75, 0.01),
+                                         (1.75, float("inf"))])
 def test_bad_sizes_raise(height, hand):
     with pytest.raises(ModelError):
         build_model(height, hand)
@@ -95,4 +96,5 @@ def test_thumb_twist_coupling(model):
 
 def test_volumes_cover_body_parts(model):
     names = {v.name for v in model.volumes}
-    assert {"torso", "head", "neck", "r_upper_arm", "l_upper_arm", "r_forearm", "l_forearm", "r_palm", "l_palm"} <= names
+    assert {"torso", "head", "neck", "r_upper_arm", "l_upper_arm", "r_forearm", "l_forearm", "r_palm",
+            "l_palm"} <= names

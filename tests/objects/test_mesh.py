@@ -149,7 +149,8 @@ def test_open_mesh_sign_is_side_of_nearest_face():
 
 
 def test_tiny_mesh_tetrahedron():
-    tet = {"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]}
+    tet = {"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+           "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]}
     obj = make_object("mesh", tet)
     assert obj.is_closed
     # Vertex region beyond the origin corner; the face x + y + z = 1 from outside; inside.

@@ -4,6 +4,8 @@ import dataclasses
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from prehension.kinematics import anthropometry
 from prehension.protocol.commands import (
@@ -370,8 +372,6 @@ def test_catalog_lists_every_field_and_docs_mention_them():
             assert f["required"] == ("default" not in f)
 
 
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st
 
 names = st.from_regex(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,20}", fullmatch=True)
 

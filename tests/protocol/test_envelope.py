@@ -24,7 +24,7 @@ def test_request_round_trip_with_args_at_top_level():
 
 
 def test_request_without_type_is_accepted():
-    # DESIGN.md's example request has no "type"; hand-written clients may omit it.
+    # docs/protocol.md "Command channel"'s example request has no "type"; hand-written clients may omit it.
     back = protocol.decode_request(pack_map({"v": 1, "id": 3, "cmd": "ping"}))
     assert back == protocol.Request(3, "ping") and back.args == {}
 

@@ -7,6 +7,8 @@ import subprocess
 import sys
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from prehension import protocol
 from prehension.protocol.recording import MAGIC, RecordingError, RecordingWriter, read_recording
@@ -157,8 +159,6 @@ def test_module_imports_no_zmq_or_heavy_packages():
     assert out.stdout.strip() == "[]"
 
 
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st
 
 
 @settings(max_examples=200, deadline=None)

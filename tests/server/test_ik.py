@@ -178,5 +178,6 @@ def test_track_is_a_solve_without_restarts(model):
         a, b = tracker.track(T, q), no_restarts.solve(T, q)
         np.testing.assert_array_equal(a.posture, b.posture)
         assert (a.success, a.reason, a.iterations) == (b.success, b.reason, b.iterations)
-        assert a.position_error == b.position_error and a.orientation_error_deg == pytest.approx(b.orientation_error_deg)
+        assert a.position_error == b.position_error
+        assert a.orientation_error_deg == pytest.approx(b.orientation_error_deg)
         np.testing.assert_array_equal(a.hand_center, b.hand_center)

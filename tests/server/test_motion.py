@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from prehension.server.errors import ServerError
 from prehension.server.motion import (
@@ -230,8 +232,6 @@ def test_batch_validation_and_broadcast():
         batch.at(math.nan)
 
 
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st
 
 finite = st.floats(-720, 720, allow_nan=False)
 

@@ -133,7 +133,8 @@ def test_slow_and_stalled_viewers_never_slow_the_others(live_server):
     # the stalled viewer, finally draining, also lands on a fresh posture, not a backlog
     n_stalled, newest, newest_t = _drain_newest(stalled)
     stalled_age_ms = (time.time_ns() - newest_t) / 1e6
-    print(f"\nfast viewer {fast_rate:.1f} Hz, {len(fast_seq)} live postures for {after['frames_in'] - before['frames_in']} "
+    frames_in = after['frames_in'] - before['frames_in']
+    print(f"\nfast viewer {fast_rate:.1f} Hz, {len(fast_seq)} live postures for {frames_in} "
           f"glove frames in ({skipped} skipped); server tick "
           f"{after['tick_rate_hz']:.1f} Hz; slow viewer: {len(slow_reads)} reads, newest posture age "
           f"max {max(ages):.0f} ms, at most {max(behind)} frames behind the fast one; stalled viewer drained "

@@ -103,7 +103,8 @@ def test_malformed_requests_get_bad_request_and_are_counted(server):
     dealer.setsockopt(zmq.LINGER, 0)
     dealer.connect(server["cmd"])
     bad = [b"\xc1garbage", msgpack.packb({"v": 1, "cmd": 5, "id": 1}), msgpack.packb({"v": 9, "cmd": "ping", "id": 2}),
-           msgpack.packb([1, 2, 3]), msgpack.packb({"v": 1, "id": 3, "cmd": "add_actor", "name": "n", "height": float("nan")})]
+           msgpack.packb([1, 2, 3]),
+           msgpack.packb({"v": 1, "id": 3, "cmd": "add_actor", "name": "n", "height": float("nan")})]
     for payload in bad:
         dealer.send_multipart([b"", payload])
     codes = []

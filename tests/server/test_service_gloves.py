@@ -109,7 +109,7 @@ def test_a_lagging_loop_uses_the_newest_frame_and_counts_the_rest(rig):
         glove.send_multipart(_frame(seq + k))
     # the loop falls behind: it reads only after the frames had time to queue up, and
     # each read handles what it found (usually all five at once)
-    deadline, drains, used = time.monotonic() + 10, 0, 0
+    deadline, drains = time.monotonic() + 10, 0
     while srv.counts["glove_frames_in"] - frames_in < 5 and time.monotonic() < deadline:
         if srv.sub.poll(100):
             time.sleep(0.2)
@@ -298,8 +298,8 @@ def commands():
     req.setsockopt(zmq.LINGER, 0)
     req.connect(srv.cmd_endpoint)
     assert srv.handle(protocol.Request(1, "add_actor", {"name": "ann"})).ok
-    assert srv.handle(protocol.Request(2, "add_object", {"name": "ball", "shape": "sphere",
-                                                         "params": {"radius": 0.04}, "position": [0.45, -0.25, 1.0]})).ok
+    ball = {"name": "ball", "shape": "sphere", "params": {"radius": 0.04}, "position": [0.45, -0.25, 1.0]}
+    assert srv.handle(protocol.Request(2, "add_object", ball)).ok
     yield srv, req
     srv.close()
     req.close(0)

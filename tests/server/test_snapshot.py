@@ -412,7 +412,8 @@ def test_server_killed_and_restarted_comes_back_with_the_same_scene(tmp_path):
         assert protocol.decode(done["newest"]["event"]).details["actor"] == "bob"
         print(f"\nkill -9 and restart: the viewer reconnected {(after['connected'] - second.started) * 1000:.0f} ms "
               f"after the restart; server ready (bound, restored, IK loaded) after "
-              f"{(second.ready - second.started) * 1000:.0f} ms; ready to first message: " + ", ".join(f"{t} {v:.0f} ms" for t, v in since_ready.items())
+              f"{(second.ready - second.started) * 1000:.0f} ms; ready to first message: "
+              + ", ".join(f"{t} {v:.0f} ms" for t, v in since_ready.items())
               + f"; first glove-driven posture {live_ms:.0f} ms after ready "
               f"({(after['live'][0] - second.started) * 1000:.0f} ms after the restart); "
               f"snapshot writes median {stats['write_ms_median']:.1f} ms")

@@ -120,7 +120,8 @@ def test_glove_and_tracker_drive_a_live_grasp_and_survive_a_daemon_restart():
         assert any(k == "glove_stale" for k, _ in stale["events"])
         daemon = start(*daemon_args)
         procs[2] = daemon
-        back = watch(subs[:1], 15, lambda x: any(k == "glove_connected" for k, _ in x["events"]) and len(x["phases"]) > 20)[0]
+        back = watch(subs[:1], 15, lambda x: any(k == "glove_connected" for k, _ in x["events"])
+                     and len(x["phases"]) > 20)[0]
         assert any(k == "glove_connected" for k, _ in back["events"])
         assert len(back["phases"]) > 20  # postures driven by the new session
         stats = c.call("stats").result

@@ -197,7 +197,8 @@ def test_body_part_of_unknown_actor_is_unknown_object():
 
 
 def test_removed_actor_is_unknown_afterwards():
-    text = GOOD.replace('[[timeline]]\nat = 9\n', '[[timeline]]\nat = 8.5\ncmd = "remove_actor"\nname = "alice"\n\n[[timeline]]\nat = 9\n')
+    text = GOOD.replace('[[timeline]]\nat = 9\n',
+                        '[[timeline]]\nat = 8.5\ncmd = "remove_actor"\nname = "alice"\n\n[[timeline]]\nat = 9\n')
     assert text != GOOD
     err = error_of(text)
     assert err.line == line_no(text, 'actor = "alice"', 4)
@@ -309,7 +310,8 @@ def test_run_scenario_cannot_nest():
 
 
 def test_reset_forgets_everything():
-    text = GOOD + '\n[[timeline]]\nat = 12\ncmd = "reset"\n\n[[timeline]]\nat = 13\ncmd = "grasp"\nactor = "bob"\nobject = "can"\n'
+    text = GOOD + ('\n[[timeline]]\nat = 12\ncmd = "reset"\n\n'
+                   '[[timeline]]\nat = 13\ncmd = "grasp"\nactor = "bob"\nobject = "can"\n')
     err = error_of(text)
     assert err.line == line_no(text, 'actor = "bob"', 1 + GOOD.count('actor = "bob"')) and "unknown actor" in err.reason
 
