@@ -29,6 +29,7 @@ FLOORS: dict[str, set[str]] = {
     "glove_daemon": {"protocol", "kinematics", "transport"},
     "clients": {"protocol", "kinematics", "objects", "transport"},
     "cli": {"protocol", "kinematics", "objects", "transport", "server", "glove_daemon", "clients"},
+    "examples": set(),  # scenario files shipped as data: no code
 }
 
 #: Third-party modules only some parts may import.

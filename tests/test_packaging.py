@@ -57,6 +57,11 @@ def test_the_web_page_ships_with_the_viewer(wheel_names):
         assert f"prehension/clients/web/{asset}" in wheel_names
 
 
+def test_the_example_scenarios_ship_for_the_demo(wheel_names):
+    for scenario in (ROOT / "examples").glob("*.toml"):
+        assert f"prehension/examples/{scenario.name}" in wheel_names
+
+
 def test_the_command_is_the_cli_entry_point():
     assert CONFIG["project"]["scripts"] == {"prehension": "prehension.cli:main"}
     assert PACKAGE_DIRS["prehension"] == "cli" and not (ROOT / "prehension").exists()

@@ -24,6 +24,14 @@ from prehension.cli import CliError, positive_float
 DEFAULT_SCENARIO = "examples/give_and_back.toml"
 
 
+
+def _packaged(name: str) -> Path:
+    """An example scenario shipped with the package (examples/ is ``prehension.examples``,
+    so an installed demo finds it as a checkout does)."""
+    from importlib.resources import files
+
+    return Path(str(files("prehension.examples").joinpath(Path(name).name)))
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, metavar="FILE",
                         help=f"scenario to run (default {DEFAULT_SCENARIO})")
@@ -42,7 +50,7 @@ def _free_port() -> int:
 
 
 def _scenario_path(args) -> Path:
-    path = Path(args.scenario) if args.scenario else Path(__file__).resolve().parents[2] / DEFAULT_SCENARIO
+    path = Path(args.scenario) if args.scenario else _packaged(DEFAULT_SCENARIO)
     if not path.is_file():
         raise CliError(f"scenario not found: {path}")
     return path
