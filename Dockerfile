@@ -39,9 +39,11 @@ USER prehension
 
 # The IK, hand and live-glove kernels are numba functions cached on disk
 # (server/kernels/); site-packages is not writable by this user, so
-# the cache lives in its home. Compiling them takes ~30 s on a 2-core machine: do it
-# once here, not at every container start (numba recompiles by itself if the image runs
-# on a CPU of another kind). The scenario run adds the kernels scenarios use.
+# the cache lives in its home: NUMBA_CACHE_DIR is the base, the kernels go to its
+# prehension-kernels-<hash of the kernel sources> subdirectory (server/kernels/__init__.py).
+# Compiling them takes ~30 s on a 2-core machine: do it once here, not at every
+# container start (numba recompiles by itself if the image runs on a CPU of another
+# kind). The scenario run adds the kernels scenarios use.
 ENV NUMBA_CACHE_DIR=/home/prehension/.cache/numba
 RUN prehension server --compile-only \
     && prehension scenario run examples/handshake.toml --out /tmp/warm-up --rate 30 --quiet --no-check \

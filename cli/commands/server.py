@@ -39,7 +39,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compile-only", action="store_true",
                         help="load the server's compiled kernels (numba) and exit; on a machine's first "
                         "run this compiles them into numba's disk cache (~30 s on 2 cores), so that the "
-                        "first real start does not: for install steps and image builds")
+                        "first real start does not: for install steps and image builds. The cache is "
+                        "$NUMBA_CACHE_DIR (else ~/.cache/prehension/numba)/prehension-kernels-<hash of "
+                        "the kernel sources>; the path is printed")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
 
 
@@ -91,7 +93,10 @@ def run(args: argparse.Namespace) -> int:
         print("motion server: loading its compiled kernels (compiling them if this machine has none "
               "cached yet: ~30 s)", file=sys.stderr, flush=True)
         warm_up()
-        print(f"motion server: kernels ready ({time.monotonic() - t0:.1f} s)", file=sys.stderr, flush=True)
+        from prehension.server.kernels import CACHE_DIR
+
+        print(f"motion server: kernels ready ({time.monotonic() - t0:.1f} s), cached in {CACHE_DIR}",
+              file=sys.stderr, flush=True)
         return 0
     settings = _settings(args)
     from prehension import protocol

@@ -26,4 +26,64 @@ specialization (tests/server/test_service_gloves.py checks none appears after wa
 A public function never switches between a kernel and its reference behind its caller:
 the one dispatch by shape ("compiled for primitives, ``obj.query`` otherwise") is
 ``prehension.server.sensors.proximity``.
+
+Where the compiled code is cached. Every kernel is ``@njit(cache=True)``, and numba keys
+a kernel's cache entry on its own file only: after a change in a module it inlines
+(:mod:`._blocks`, or another kernel module whose function it calls) it would load stale
+machine code. So this package, before any kernel module is imported (importing
+``prehension.server.kernels.fk`` runs this file first), points ``numba.config.CACHE_DIR``
+at ``<base>/prehension-kernels-<key>``: ``<key>`` hashes every ``server/kernels/*.py``
+file and numba's and numpy's versions (:func:`cache_key`), so any change to a kernel
+source or to those versions starts a new, empty cache. ``<base>`` is
+``$NUMBA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/prehension/numba`` or
+``~/.cache/prehension/numba``, never the source tree (not writable in every install).
+numba reads ``config.CACHE_DIR`` when a kernel is decorated, i.e. when its module is
+imported; caches of older keys are left in ``<base>`` (delete them at will).
+:data:`CACHE_DIR` is the directory in use (``prehension server --compile-only`` prints it).
 """
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import numba
+import numpy as np
+
+#: Name of a cache directory in the base, before the key.
+CACHE_PREFIX = "prehension-kernels-"
+
+
+def cache_key(paths: Iterable[str | os.PathLike], versions: Mapping[str, str]) -> str:
+    """16 hex digits of SHA-256 over the files ``paths`` (their names and bytes, sorted by
+    name) and ``versions`` (name -> version, sorted by name): equal inputs, equal key."""
+    h = hashlib.sha256()
+    for path in sorted((Path(p) for p in paths), key=lambda p: p.name):
+        data = path.read_bytes()
+        h.update(f"file {path.name} {len(data)}\n".encode())
+        h.update(data)
+    for name in sorted(versions):
+        h.update(f"version {name} {versions[name]}\n".encode())
+    return h.hexdigest()[:16]
+
+
+def cache_base(environ: Mapping[str, str] = os.environ) -> Path:
+    """$NUMBA_CACHE_DIR if set, else $XDG_CACHE_HOME/prehension/numba or
+    ~/.cache/prehension/numba."""
+    if environ.get("NUMBA_CACHE_DIR"):
+        return Path(environ["NUMBA_CACHE_DIR"])
+    xdg = environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "prehension" / "numba"
+
+
+def _sources() -> list[Path]:
+    return sorted(Path(__file__).resolve().parent.glob("*.py"))
+
+
+#: The directory numba caches this package's kernels in (set before any kernel module is
+#: imported; numba fixes each kernel's cache path when the kernel is decorated).
+CACHE_DIR = str(cache_base() / (CACHE_PREFIX + cache_key(
+    _sources(), {"numba": numba.__version__, "numpy": np.__version__})))
+numba.config.CACHE_DIR = CACHE_DIR

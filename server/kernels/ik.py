@@ -7,8 +7,9 @@ numba the same arithmetic runs in microseconds, and the batch mode is the same
 kernel looped over targets, so a batch result equals the one-by-one result exactly.
 Reference: none kept in numpy (the solver is defined by this kernel); the tests check
 its answers by the whole-actor numpy FK (tests/server/kernels/test_ik.py).
-Compiled functions are cached on disk (``cache=True``): the first use on a machine
-compiles for a few seconds, later processes load the cache.
+Compiled functions are cached on disk (``cache=True``, in the directory the package's
+``__init__`` keys by the kernel sources): the first use on a machine compiles for a
+few seconds, later processes load the cache.
 
 All arrays are float64; angles radians; lengths metres.
 """

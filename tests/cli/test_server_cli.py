@@ -14,4 +14,4 @@ def test_server_config_low_latency_must_be_a_bool(tmp_path, run_cli):
 def test_server_compile_only_loads_the_kernels_and_exits(run_cli):
     r = run_cli("server", "--compile-only", timeout=180)
     assert r.returncode == 0, r.stderr
-    assert "kernels ready" in r.stderr
+    assert "kernels ready" in r.stderr and "cached in " in r.stderr and "prehension-kernels-" in r.stderr
