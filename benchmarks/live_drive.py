@@ -133,6 +133,8 @@ def main() -> int:
     p.add_argument("--radius", type=float, default=0.04, help="sphere radius, metres")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
+    if args.seconds <= 1.0:
+        p.error("--seconds must be > 1: the first second of every glove warms the kernels and is not timed")
     d = drive_hand_figures(args.frames, args.period, args.radius)
     ceilings = []
     for n in args.actors:
