@@ -14,6 +14,7 @@ WORKDIR /app
 
 # Install the project (and its pinned-by-range dependencies, all with manylinux wheels:
 # numpy, scipy, numba, trimesh, pyzmq, matplotlib ...) from the checkout, not from PyPI.
+# `[all]`: the server and viewer extras too (pyproject.toml; docs/deployment.md).
 COPY pyproject.toml README.md ./
 # One import package, prehension, whose parts keep their folders (pyproject.toml's
 # package-dir): the command (cli/), the wire contract, kinematics, objects, transport,
@@ -26,7 +27,8 @@ COPY transport ./transport
 COPY server ./server
 COPY glove_daemon ./glove_daemon
 COPY clients ./clients
-RUN pip install .
+# One image for every role: the base and both extras (server, viewer).
+RUN pip install '.[all]'
 
 # Scenario files stay next to the working directory so that
 # `--scenario examples/give_and_back.toml` works as it does in a checkout.

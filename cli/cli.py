@@ -73,16 +73,59 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: ``prehension <version>``, exit 0. The version is looked up only when
+    asked for (importlib.metadata is not free), so ``--help`` stays instant."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS, **kwargs: Any):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        from prehension.server.version import package_version  # standard library only
+
+        print(f"{parser.prog} {package_version()}")  # stdout, as argparse's own version action
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="prehension",
         description="Multi-sensor grasping for synthetic actors, live or scripted, over ZeroMQ.",
         epilog="Run 'prehension COMMAND --help' for a command's options.",
     )
+    parser.add_argument("--version", action=_VersionAction, help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, summary in COMMANDS.items():
         sub.add_parser(name, help=summary, description=summary, add_help=False)
     return parser
+
+
+#: An optional third-party module (its top-level name) -> the extra that installs it
+#: (pyproject.toml's optional-dependencies). The base install is the glove host's.
+EXTRA_OF_MODULE: dict[str, str] = {
+    "numba": "server",
+    "llvmlite": "server",
+    "scipy": "server",
+    "trimesh": "server",
+    "matplotlib": "viewer",
+    "PIL": "viewer",
+    "websockets": "viewer",
+}
+#: Commands that need another extra than the one their missing module maps to
+#: (the renderer's meshes need scipy and trimesh, which `viewer` brings too).
+EXTRA_OF_COMMAND: dict[str, str] = {"view": "viewer", "render": "viewer", "export": "viewer", "demo": "all"}
+
+
+def _missing_extra(name: str, exc: ModuleNotFoundError) -> int:
+    """One line naming the extra that brings the missing module; any other missing
+    module is a broken install and keeps its traceback."""
+    top = (exc.name or "").partition(".")[0]
+    if top not in EXTRA_OF_MODULE:
+        raise exc
+    extra = EXTRA_OF_COMMAND.get(name, EXTRA_OF_MODULE[top])
+    print(f"prehension {name}: error: this command needs the '{extra}' extra: pip install 'prehension[{extra}]'",
+          file=sys.stderr)
+    return 2
 
 
 def _load(name: str) -> Any | None:
@@ -102,7 +145,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         top.parse_args(argv or ["--help"])
         return 2
     name, rest = argv[0], argv[1:]
-    module = _load(name)
+    try:
+        module = _load(name)
+    except ModuleNotFoundError as exc:
+        return _missing_extra(name, exc)
     parser = argparse.ArgumentParser(prog=f"prehension {name}", description=COMMANDS[name])
     if module is None:
         parser.parse_args(rest)  # still answers --help
@@ -120,6 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except ModuleNotFoundError as exc:
+        return _missing_extra(name, exc)
     except Exception as exc:  # a library's own error still reaches the user as one line
         root = _project_error_root(exc)
         if root is None:
@@ -128,19 +176,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
+#: Each part's exception root, in the part's errors module.
+ERROR_ROOTS: tuple[tuple[str, str], ...] = (
+    ("prehension.protocol.errors", "ProtocolError"),
+    ("prehension.kinematics.errors", "KinematicsError"),
+    ("prehension.objects.errors", "ObjectError"),
+    ("prehension.transport.errors", "TransportError"),
+    ("prehension.server.errors", "ServerError"),
+    ("prehension.glove_daemon.errors", "GloveDaemonError"),
+    ("prehension.clients.errors", "ClientError"),
+)
+
+
 def _project_error_root(exc: BaseException) -> type | None:
     """The project's own exception roots (one per part) are user-facing errors, not
-    crashes. Imported here, on the error path only: --help stays light."""
-    from prehension.clients.errors import ClientError
-    from prehension.glove_daemon.errors import GloveDaemonError
-    from prehension.kinematics.errors import KinematicsError
-    from prehension.objects.errors import ObjectError
-    from prehension.protocol.errors import ProtocolError
-    from prehension.server.errors import ServerError
-    from prehension.transport.errors import TransportError
-
-    roots = (ProtocolError, KinematicsError, ObjectError, TransportError, ServerError, GloveDaemonError, ClientError)
-    return next((root for root in roots if isinstance(exc, root)), None)
+    crashes. A part's error can only have been raised once its errors module is loaded, so
+    the roots are looked up in sys.modules: nothing is imported on the error path (--help
+    stays light, and a part whose extra is not installed is never touched)."""
+    for module, root_name in ERROR_ROOTS:
+        root = getattr(sys.modules.get(module), root_name, None)
+        if isinstance(root, type) and isinstance(exc, root):
+            return root
+    return None
 
 
 if __name__ == "__main__":

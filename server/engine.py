@@ -38,6 +38,7 @@ from prehension.server.gloves import NEW_SESSION, OUT_OF_ORDER, GloveSessions
 from prehension.server.live.mapping import GloveMappingError
 from prehension.server.scenario.file import ScenarioError, parse_scenario
 from prehension.server.scene import Scene, SceneError
+from prehension.server.version import package_version
 from prehension.transport.logs import RateLimitedLog
 
 log = logging.getLogger(__name__)
@@ -283,7 +284,8 @@ class Engine:
         if isinstance(c, commands.Stats):
             return self.stats(now)
         if isinstance(c, commands.Describe):
-            return {"actors": self.scene.actor_names(), "objects": self.scene.object_names(),
+            return {"version": package_version(), "protocol_version": protocol.VERSION,
+                    "actors": self.scene.actor_names(), "objects": self.scene.object_names(),
                     "gloves": self.gloves.describe(), "rate_hz": self.rate, "pub": self.pub_endpoint,
                     "commands": commands.command_catalog()}
         if isinstance(c, commands.AttachGlove):

@@ -269,7 +269,8 @@ def test_dockerfile_one_image_non_root_entrypoint() -> None:
     instructions = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     froms = [ln for ln in instructions if ln.upper().startswith("FROM ")]
     assert froms == ["FROM python:3.11-slim"]
-    assert any(re.fullmatch(r"RUN pip install (--no-cache-dir )?\.", ln) for ln in instructions)
+    # the checkout with every role's extra (the image runs all three): `.[all]`, quoted or not
+    assert any(re.fullmatch(r"RUN pip install (--no-cache-dir )?(['\"]?)\.\[all\]\2", ln) for ln in instructions)
     users = [ln.split(None, 1)[1] for ln in instructions if ln.upper().startswith("USER ")]
     assert users and users[-1] not in ("root", "0")
     entry = [ln for ln in instructions if ln.upper().startswith("ENTRYPOINT ")]

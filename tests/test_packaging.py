@@ -3,31 +3,48 @@
 
 The wheel is built offline from a copy of the sources (``--no-build-isolation``: the
 venv has setuptools >= 77, the Makefile installs it), so the checkout stays clean.
+
+The base install (no extra) is the glove host's: ``test_the_base_install_runs_a_glove_host``
+installs it into a fresh virtualenv and runs a glove daemon from there (~1 min, most of it
+pip; dependencies come from the package index).
 """
 
 from __future__ import annotations
 
+import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import tempfile
 import tomllib
+import venv
 import zipfile
 from pathlib import Path
 
 import pytest
+
+from tests.support.devices import Subscriber
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = tomllib.loads((ROOT / "pyproject.toml").read_text())
 PACKAGE_DIRS: dict[str, str] = CONFIG["tool"]["setuptools"]["package-dir"]
 
 
-@pytest.fixture(scope="module")
-def wheel_names(tmp_path_factory) -> list[str]:
-    src = tmp_path_factory.mktemp("src")
+def _copy_sources(src: Path) -> Path:
+    """What the build reads, copied: the checkout stays clean (no build/, no egg-info)."""
+    src.mkdir(exist_ok=True)
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / name, src / name)
     for folder in PACKAGE_DIRS.values():
         shutil.copytree(ROOT / folder, src / folder, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    return src
+
+
+@pytest.fixture(scope="module")
+def wheel_names(tmp_path_factory) -> list[str]:
+    src = _copy_sources(tmp_path_factory.mktemp("src"))
     out = tmp_path_factory.mktemp("wheel")
     proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
                            "-w", str(out), str(src)], capture_output=True, text=True, timeout=300)
@@ -65,3 +82,81 @@ def test_the_example_scenarios_ship_for_the_demo(wheel_names):
 def test_the_command_is_the_cli_entry_point():
     assert CONFIG["project"]["scripts"] == {"prehension": "prehension.cli:main"}
     assert PACKAGE_DIRS["prehension"] == "cli" and not (ROOT / "prehension").exists()
+
+
+def test_the_extras_split_the_dependencies():
+    """The base is the glove host's (numpy, pyzmq, msgpack, pyserial); the heavy packages
+    come with `server` or `viewer`; `all` is both and `test` pulls `all`."""
+    project = CONFIG["project"]
+    names = {dep.split(">")[0].split("[")[0].strip() for dep in project["dependencies"]}
+    assert names == {"numpy", "pyzmq", "msgpack", "pyserial"}
+    extras = project["optional-dependencies"]
+    assert {"numba", "scipy", "trimesh"} <= {d.split(">")[0] for d in extras["server"]}
+    assert {"websockets", "matplotlib", "pillow", "trimesh"} <= {d.split(">")[0] for d in extras["viewer"]}
+    assert extras["all"] == ["prehension[server,viewer]"]
+    assert "prehension[all]" in extras["test"]
+
+
+# What only the extras bring; none of it may be importable in the base install.
+HEAVY = ("numba", "llvmlite", "scipy", "trimesh", "matplotlib", "websockets")
+# What the glove host's commands import (the glove daemon, ctl, record, view text).
+GLOVE_HOST = ("prehension.commands.glove", "prehension.glove_daemon.daemon", "prehension.glove_daemon.drivers",
+              "prehension.glove_daemon.emulators", "prehension.glove_daemon.calibration",
+              "prehension.transport.security", "prehension.clients.control", "prehension.clients.recorder",
+              "prehension.clients.monitor", "prehension.clients.subscriber", "serial")
+
+
+def _run(cmd: list, env: dict, timeout: float, **kwargs) -> subprocess.CompletedProcess:
+    proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, env=env, timeout=timeout, **kwargs)
+    assert proc.returncode == 0, f"{cmd}:\n{proc.stdout}\n{proc.stderr}"
+    return proc
+
+
+@pytest.mark.e2e
+def test_the_base_install_runs_a_glove_host(tmp_path, free_tcp_port):
+    """A fresh virtualenv with `pip install .` alone: no numba, scipy, trimesh or
+    matplotlib; a glove daemon on the synthetic glove publishes hand frames; the server
+    says in one line which extra it needs."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
+    env.update(PYTHONNOUSERSITE="1", PIP_DISABLE_PIP_VERSION_CHECK="1", PYTHONDONTWRITEBYTECODE="1")
+    env_dir = tmp_path / "venv"
+    venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
+    bin_dir = env_dir / "bin"
+    python, pip = bin_dir / "python", [bin_dir / "python", "-m", "pip"]
+    _run([*pip, "install", "-q", "setuptools>=77"], env, timeout=300)
+    _run([*pip, "install", "-q", "--no-build-isolation", _copy_sources(tmp_path / "src")], env, timeout=600)
+
+    probe = ("import importlib, importlib.util, json, sys\n"
+             f"for m in {GLOVE_HOST!r}: importlib.import_module(m)\n"
+             f"print(json.dumps([m for m in {HEAVY!r} if importlib.util.find_spec(m) is not None]))")
+    present = json.loads(_run([python, "-c", probe], env, timeout=60, cwd=tmp_path).stdout)
+    assert present == [], f"the base install brings {present}"
+
+    err = tempfile.TemporaryFile()
+    daemon = subprocess.Popen([bin_dir / "prehension", "glove", "--device", "sim:?rate=50", "--name", "right",
+                               "--bind", f"tcp://127.0.0.1:{free_tcp_port}"],
+                              stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=tmp_path)
+    try:
+        with Subscriber(free_tcp_port) as sub:
+            got = sub.collect(10, timeout=20)
+    finally:
+        if daemon.poll() is None:
+            daemon.send_signal(signal.SIGTERM)
+        try:
+            rc = daemon.wait(10)
+        except subprocess.TimeoutExpired:
+            daemon.kill()
+            daemon.wait()
+            rc = None
+        err.seek(0)
+        log = err.read().decode(errors="replace")
+        err.close()
+    assert len(got) == 10, log
+    assert {hand.glove for hand, _ in got} == {"right"}
+    assert rc == 0, log
+
+    proc = subprocess.run([bin_dir / "prehension", "server"], capture_output=True, text=True, env=env,
+                          timeout=60, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [
+        "prehension server: error: this command needs the 'server' extra: pip install 'prehension[server]'"]

@@ -7,6 +7,7 @@ import logging
 import signal
 import sys
 import tomllib
+import typing
 from pathlib import Path
 
 from prehension import cpu_latency
@@ -18,9 +19,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                           "ticks it at a fixed rate and right after each frame of an attached glove, "
                           "publishes model/, posture/, scene and event messages, and takes commands "
                           "(see docs/commands.md). Stop with Ctrl-C or SIGTERM.")
-    parser.add_argument("--config", metavar="FILE", help="TOML file with any of the options below "
-                        "(bind_pub, bind_cmd, rate, scenario, snapshot, insecure, keys, low_latency, "
-                        "[gloves] name = endpoint)")
+    parser.add_argument("--config", metavar="FILE", help="TOML file with any of the options below but "
+                        "--compile-only, as keys (bind_pub or bind-pub, rate = 30, insecure = true, ...; "
+                        "gloves as a [gloves] table: name = endpoint); the command line wins over the "
+                        "file. An unknown key or a value of the wrong type is an error")
     parser.add_argument("--bind-pub", metavar="ENDPOINT", help="PUB socket (default tcp://127.0.0.1:7302)")
     parser.add_argument("--bind-cmd", metavar="ENDPOINT", help="ROUTER socket for commands (default tcp://127.0.0.1:7303)")
     parser.add_argument("--glove", action="append", default=[], metavar="NAME=ENDPOINT",
@@ -42,48 +44,118 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "first real start does not: for install steps and image builds. The cache is "
                         "$NUMBA_CACHE_DIR (else ~/.cache/prehension/numba)/prehension-kernels-<hash of "
                         "the kernel sources>; the path is printed")
-    parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    parser.add_argument("--log-level", choices=("debug", "info", "warning", "error"), help="default info")
+
+
+#: The options a config file cannot set: the file itself, a one-shot action, and
+#: ``--glove``, whose config form is the ``[gloves]`` table.
+NOT_IN_CONFIG = frozenset({"help", "config", "compile_only", "glove"})
+#: What a TOML value must be, by the Python type an option's value has.
+_EXPECTED = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
 
 
 def _settings(args: argparse.Namespace) -> dict:
-    cfg: dict = {}
-    if args.config:
-        try:
-            cfg = tomllib.loads(Path(args.config).read_text())
-        except OSError as exc:
-            raise CliError(f"cannot read {args.config}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise CliError(f"{args.config}: {exc}") from None
+    cfg = _read_config(args.config) if args.config else {}
     gloves = dict(cfg.get("gloves", {}))
     for item in args.glove:
         name, sep, endpoint = item.partition("=")
         if not sep or not name or not endpoint:
             raise CliError(f"--glove wants NAME=ENDPOINT, got {item!r}")
         gloves[name] = endpoint
-    return {
+    return {  # the command line wins over the file, the file over the defaults
         "bind_pub": args.bind_pub or cfg.get("bind_pub", "tcp://127.0.0.1:7302"),
         "bind_cmd": args.bind_cmd or cfg.get("bind_cmd", "tcp://127.0.0.1:7303"),
         "rate": float(args.rate or cfg.get("rate", 60.0)),
         "gloves": gloves,
-        "insecure": bool(args.insecure or cfg.get("insecure", False)),
+        "insecure": args.insecure or cfg.get("insecure", False),
         "scenario": args.scenario or cfg.get("scenario"),
         "keys": args.keys or cfg.get("keys"),
         "snapshot": args.snapshot or cfg.get("snapshot"),
-        "low_latency": args.low_latency or _config_bool(cfg, "low_latency", args.config),
+        "low_latency": args.low_latency or cfg.get("low_latency", False),
+        "log_level": args.log_level or cfg.get("log_level", "info"),
     }
 
 
-def _config_bool(cfg: dict, key: str, path: str | None) -> bool:
-    value = cfg.get(key, False)
-    if not isinstance(value, bool):
-        raise CliError(f"{path}: {key} must be true or false, got {value!r}")
+def config_options() -> dict[str, argparse.Action]:
+    """The options a config file may set, by dest: this command's own parser's actions,
+    so a new option is checked the moment it is added to :func:`configure`."""
+    parser = argparse.ArgumentParser(add_help=False)
+    configure(parser)
+    return {a.dest: a for a in parser._actions if a.dest not in NOT_IN_CONFIG}
+
+
+def _read_config(path: str) -> dict:
+    """The config file as ``dest -> value``, every key checked against the options: an
+    unknown key or a value the option would not take is a one-line error naming both."""
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except OSError as exc:
+        raise CliError(f"cannot read {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CliError(f"{path}: {exc}") from None
+    options = config_options()
+    out: dict = {}
+    for key, value in raw.items():
+        if key == "gloves":
+            out["gloves"] = _config_gloves(value, path)
+            continue
+        dest = key.replace("-", "_")  # bind_pub and bind-pub alike
+        action = options.get(dest)
+        if action is None:
+            known = ", ".join(sorted(options))
+            raise CliError(f"{path}: unknown key {key!r} (a server config takes {known} and a [gloves] table)")
+        if dest in out:
+            raise CliError(f"{path}: {dest} is given twice (as {dest} and {dest.replace('_', '-')})")
+        out[dest] = _config_value(action, key, value, path)
+    return out
+
+
+def _config_value(action: argparse.Action, key: str, value: object, path: str) -> object:
+    """``value`` as the option would take it: of the TOML type its parser action wants
+    (store_true: a bool; a ``type``: what that converter returns; else a string), through
+    the action's ``type`` and ``choices``."""
+    want = _value_type(action)
+    fits = isinstance(value, (int, float) if want is float else want) and (want is bool) == isinstance(value, bool)
+    if not fits:
+        choices = f" (one of {', '.join(map(repr, action.choices))})" if action.choices else ""
+        raise CliError(f"{path}: {key} must be {_EXPECTED[want]}{choices}, got {value!r}")
+    if action.type is not None and want is not bool:
+        try:
+            value = action.type(value if isinstance(value, str) else str(value))
+        except (argparse.ArgumentTypeError, TypeError, ValueError) as exc:
+            raise CliError(f"{path}: {key} {exc}") from None
+    if action.choices is not None and value not in action.choices:
+        raise CliError(f"{path}: {key} must be one of {', '.join(map(repr, action.choices))}, got {value!r}")
+    return value
+
+
+def _value_type(action: argparse.Action) -> type:
+    """The Python type of an option's value, read off its parser action."""
+    if action.nargs == 0 and isinstance(action.const, bool):  # store_true, store_false
+        return bool
+    if action.type is None:
+        return str
+    if isinstance(action.type, type):
+        returns = action.type
+    else:  # a converter such as positive_float: its declared return type
+        returns = typing.get_type_hints(action.type).get("return", str)
+    return returns if returns in _EXPECTED else str
+
+
+def _config_gloves(value: object, path: str) -> dict:
+    if not isinstance(value, dict):
+        raise CliError(f"{path}: gloves must be a table ([gloves] name = \"endpoint\"), got {value!r}")
+    for name, endpoint in value.items():
+        if not isinstance(endpoint, str):
+            raise CliError(f"{path}: gloves.{name} must be an endpoint string, got {endpoint!r}")
     return value
 
 
 def run(args: argparse.Namespace) -> int:
     from prehension.options import setup_logging
 
-    setup_logging(args.log_level, "server")
+    settings = _settings(args)
+    setup_logging(settings["log_level"], "server")
     if args.compile_only:
         import time
 
@@ -98,7 +170,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"motion server: kernels ready ({time.monotonic() - t0:.1f} s), cached in {CACHE_DIR}",
               file=sys.stderr, flush=True)
         return 0
-    settings = _settings(args)
     from prehension import protocol
     from prehension.server.errors import REQUEST_ERRORS
     from prehension.server.scenario.file import load_scenario

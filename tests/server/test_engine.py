@@ -6,11 +6,14 @@ after the request."""
 
 from __future__ import annotations
 
+from importlib import metadata
+
 import numpy as np
 import pytest
 
 from prehension import protocol
 from prehension.protocol.fields import thaw
+from prehension.protocol.messages import VERSION
 from prehension.server.engine import Engine
 
 T0 = 1000.0  # monotonic seconds at the engine's start
@@ -55,6 +58,13 @@ def published(e: Engine) -> list:
 
 def events(e: Engine, kind: str) -> list:
     return [m for m in published(e) if isinstance(m, protocol.Event) and m.kind == kind]
+
+
+def test_describe_reports_the_server_and_protocol_versions(engine):
+    d = ok(engine, "describe")
+    assert d["version"] == metadata.version("prehension")  # the installed distribution's
+    assert d["protocol_version"] == VERSION == 1
+    assert d["actors"] == ["ann"] and "describe" in [c["cmd"] for c in d["commands"]]
 
 
 def test_duplicate_and_out_of_order_frames_are_dropped_and_counted(engine):
