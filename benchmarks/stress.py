@@ -53,6 +53,7 @@ from _common import stop_processes  # noqa: E402
 
 from prehension import protocol  # noqa: E402
 from prehension.protocol import ProtocolError  # noqa: E402
+from prehension.server.service import GLOVE_MAXMSGSIZE  # noqa: E402
 
 TOPIC = b"hand/rogue"
 GLOVE_RATE = 60.0
@@ -183,6 +184,10 @@ def sub_message(rng: random.Random) -> tuple[str, list[bytes], str]:
         else:
             family = rng.choices(list(FAMILIES), [w for _, w in FAMILIES.values()])[0]
             frames = [TOPIC, FAMILIES[family][0](rng, _hand_map)]
+        if max(map(len, frames)) > GLOVE_MAXMSGSIZE:
+            # the glove SUB's MAXMSGSIZE refuses it before the server reads it (the rogue
+            # PUB's connection is dropped, not counted: tests/server/test_service.py)
+            continue
         try:
             protocol.decode(frames, max_size=MAX_SIZE)
         except ProtocolError as exc:

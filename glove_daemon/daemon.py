@@ -47,6 +47,9 @@ log = logging.getLogger(__name__)
 DEFAULT_BIND = "tcp://127.0.0.1:7301"
 #: Frames queued per subscriber before ZeroMQ drops new ones (about 0.1 s at 60 Hz).
 DEFAULT_SNDHWM = 8
+#: ZMQ_MAXMSGSIZE of the PUB, bytes: it receives only subscriptions (the longest a topic
+#: ``hand/<64-char name>``) and CURVE's handshake commands, each well under this.
+PUB_MAXMSGSIZE = 1024
 
 
 class DeviceSupervisor:
@@ -241,6 +244,9 @@ def make_publisher(endpoint: str, sndhwm: int = DEFAULT_SNDHWM, keys: Any = None
     sock = ctx.socket(zmq.PUB)
     sock.setsockopt(zmq.SNDHWM, sndhwm)
     sock.setsockopt(zmq.LINGER, 0)
+    # a PUB receives only subscriptions (the server's is "hand/") and, with keys, CURVE's
+    # handshake (~300 bytes): a peer announcing a bigger frame is dropped, not buffered
+    sock.setsockopt(zmq.MAXMSGSIZE, PUB_MAXMSGSIZE)
     if keys is not None:
         from prehension.transport import security
         try:

@@ -120,7 +120,18 @@ class Engine:
 
     def glove_frame(self, msg: protocol.Hand, now: float, t_ns: int) -> None:
         """One glove frame received at ``now``: it drives its hand, whose posture goes
-        in the outbox at once (with ``source``), and so do a live hold's events."""
+        in the outbox at once (with ``source``), and so do a live hold's events.
+
+        Never raises: an unexpected exception (a bug) is counted as
+        ``drops["glove_frame_error"]`` and logged with its traceback, at a limited
+        rate, and the loop carries on with the next frame."""
+        try:
+            self._glove_frame(msg, now, t_ns)
+        except Exception:
+            self.drops["glove_frame_error"] += 1
+            self.limit.warn("glove_frame", "glove frame of %s failed", msg.glove, now=now, exc_info=True)
+
+    def _glove_frame(self, msg: protocol.Hand, now: float, t_ns: int) -> None:
         g = self._sessions.get(msg.glove)
         if g is None:
             g = self.gloves.get(msg.glove)
@@ -161,19 +172,33 @@ class Engine:
 
     def tick(self, dt: float, now: float, t_ns: int) -> None:
         """Advance the scene by ``dt`` seconds: the timeline, the scene, the gloves'
-        staleness, the waits' replies, then what is due to be published."""
+        staleness, the waits' replies, then what is due to be published.
+
+        Never raises: an unexpected exception (a bug) in the scene's step, or in the
+        rest of the tick, is counted as ``drops["tick_error"]`` and logged with its
+        traceback, at a limited rate; the next tick runs as usual."""
+        try:
+            self._tick(dt, now, t_ns)
+        except Exception:
+            self.drops["tick_error"] += 1
+            self.limit.warn("tick", "tick failed", now=now, exc_info=True)
+        self.tick_times.append(now)
+        self.counts["ticks"] += 1
+
+    def _tick(self, dt: float, now: float, t_ns: int) -> None:
         self._run_timeline(t_ns)
         try:
             self.scene.step(dt)
         except REQUEST_ERRORS as exc:  # a scene bug must not stop the service
             self.limit.warn("step", "scene step failed: %s", exc, now=now)
             self.drops["scene_step_error"] += 1
+        except Exception:  # nor an unexpected one: the rest of the tick (publishing) still runs
+            self.drops["tick_error"] += 1
+            self.limit.warn("tick", "scene step failed", now=now, exc_info=True)
         for name, silent in self.gloves.newly_stale(now):
             self._events.append(protocol.Event("glove_stale", t_ns, {"glove": name, "silent_s": round(silent, 3)}))
         self._check_waits(now)
         self._publish_all(now, t_ns)
-        self.tick_times.append(now)
-        self.counts["ticks"] += 1
 
     def _run_timeline(self, t_ns: int) -> None:
         while self.timeline and self.timeline[0][0] <= self.scene.time:
@@ -272,9 +297,10 @@ class Engine:
             return protocol.Reply.failure(request.id, exc.code, exc.message)
         except REQUEST_ERRORS as exc:
             return protocol.Reply.failure(request.id, "bad_request", str(exc))
-        except Exception as exc:  # never let one command take the service down
+        except Exception:  # never let one command take the service down; the details go
+            # to the log, not to the client (they are ours: paths, internal state)
             log.exception("command %s failed", request.cmd)
-            return protocol.Reply.failure(request.id, "internal", f"{type(exc).__name__}: {exc}")
+            return protocol.Reply.failure(request.id, "internal", "internal error (logged)")
 
     def _dispatch(self, c: commands.Command, request: protocol.Request, reply_to: Any, now: float,
                   t_ns: int) -> Mapping | None:

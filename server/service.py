@@ -10,7 +10,9 @@ each frame of an attached glove, so a glove frame becomes a published posture wi
 one frame's work.
 
 Faults it survives: malformed or oversized messages on any socket (counted per reason,
-logged at a limited rate, a `bad_request` reply where someone waits for one), commands
+logged at a limited rate, a `bad_request` reply where someone waits for one; a frame
+far over the limit is refused by ZeroMQ as it arrives, ``MAXMSGSIZE``), an unexpected
+exception in a tick or a glove frame (counted, logged with its traceback, carry on), commands
 for unknown actors or objects, unreachable targets, a glove that stops sending
 (`glove_stale` after 0.5 s; the hand keeps its posture), a daemon restart (a new
 session: `glove_connected`, resume). A slow subscriber never slows the loop: the PUB
@@ -41,6 +43,7 @@ from prehension.server.snapshot import (
 )
 from prehension.transport import security
 from prehension.transport.security import KeysError
+from prehension.transport.sockets import TOPIC_ROOM
 
 if TYPE_CHECKING:
     from prehension.transport.security import Keys
@@ -50,6 +53,14 @@ log = logging.getLogger(__name__)
 MAX_REQUESTS_PER_POLL = 64
 MAX_GLOVE_FRAMES_PER_POLL = 512
 PUB_HWM = 1000
+#: ZMQ_MAXMSGSIZE per socket (bytes; ZeroMQ checks each frame as it arrives and drops the
+#: connection of a peer that announces a bigger one, so nothing is buffered beyond it):
+#: a PUB only receives subscriptions, the longest ``posture/<64-char name>`` (72 bytes)
+#: and, with keys, CURVE's handshake commands (~300 bytes)
+PUB_MAXMSGSIZE = 1024
+#: the glove SUB receives hand frames: 69 + 296 bytes at most (64-character glove and
+#: session names, tests/server/test_service.py measures it), 16x headroom rounded up
+GLOVE_MAXMSGSIZE = 8192
 _NOBLOCK_MORE = int(zmq.NOBLOCK | zmq.SNDMORE)  # plain ints: no enum arithmetic per send or read
 _NOBLOCK = int(zmq.NOBLOCK)
 _EVENTS, _POLLIN = int(zmq.EVENTS), int(zmq.POLLIN)
@@ -78,13 +89,18 @@ class MotionServer:
         self.pub = self.ctx.socket(zmq.PUB)
         self.pub.setsockopt(zmq.SNDHWM, PUB_HWM)
         self.pub.setsockopt(zmq.LINGER, 0)
+        self.pub.setsockopt(zmq.MAXMSGSIZE, PUB_MAXMSGSIZE)  # it receives only subscriptions
         self.router = self.ctx.socket(zmq.ROUTER)
         self.router.setsockopt(zmq.LINGER, 0)
         self.router.setsockopt(zmq.ROUTER_MANDATORY, 0)
+        # the largest request is max_size; the room above it lets a slightly larger one
+        # still get its polite "message too large" reply (below) instead of a disconnect
+        self.router.setsockopt(zmq.MAXMSGSIZE, max_size + TOPIC_ROOM)
         self.sub = self.ctx.socket(zmq.SUB)
         self.sub.setsockopt(zmq.SUBSCRIBE, b"hand/")
         self.sub.setsockopt(zmq.RCVHWM, 1000)
         self.sub.setsockopt(zmq.LINGER, 0)
+        self.sub.setsockopt(zmq.MAXMSGSIZE, GLOVE_MAXMSGSIZE)  # a hand frame is a few hundred bytes
         try:
             if keys is not None:
                 for sock in (self.pub, self.router):

@@ -27,7 +27,8 @@ class RateLimitedLog:
             return True
         return False
 
-    def warn(self, key: str, msg: str, *args, now: float | None = None) -> None:
-        """``logger.warning(msg, *args)`` when ``key`` is :meth:`ready`."""
+    def warn(self, key: str, msg: str, *args, now: float | None = None, exc_info: bool = False) -> None:
+        """``logger.warning(msg, *args)`` when ``key`` is :meth:`ready`; ``exc_info``:
+        with the traceback of the exception being handled."""
         if self.ready(key, now):
-            self.logger.warning(msg, *args)
+            self.logger.warning(msg, *args, exc_info=exc_info)

@@ -18,8 +18,10 @@ __all__ = ["subscriber", "drain"]
 #: Queued messages a subscriber keeps before ZeroMQ drops new ones: about a minute of
 #: a two-actor server at 60 Hz, so a reader that stalls for a while loses nothing.
 RECEIVE_HWM = 100_000
-#: Room for the topic frame on top of the payload limit, bytes.
-_TOPIC_ROOM = 4096
+#: Room on top of a payload limit for ``MAXMSGSIZE`` (which ZeroMQ applies to each frame,
+#: the topic frame included), bytes: a peer's frame over limit + this is refused as it
+#: arrives (the connection is dropped) instead of being buffered whole.
+TOPIC_ROOM = 4096
 
 
 def subscriber(endpoint: str, topics: Iterable[bytes], max_size: int | None = None,
@@ -38,7 +40,7 @@ def subscriber(endpoint: str, topics: Iterable[bytes], max_size: int | None = No
     try:
         sock.setsockopt(zmq.LINGER, 0)
         sock.setsockopt(zmq.RCVHWM, RECEIVE_HWM)
-        sock.setsockopt(zmq.MAXMSGSIZE, limit + _TOPIC_ROOM)
+        sock.setsockopt(zmq.MAXMSGSIZE, limit + TOPIC_ROOM)
         for topic in topics:
             sock.setsockopt(zmq.SUBSCRIBE, topic)
         if keys is not None:

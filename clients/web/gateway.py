@@ -44,6 +44,7 @@ from prehension.clients.subscriber import TOPICS
 from prehension.clients.web.state import ClientSlots, LatestState, WebError, browser_json
 from prehension.transport.client_keys import ClientKeys, silence_hint
 from prehension.transport.security import KeysError
+from prehension.transport.sockets import TOPIC_ROOM
 
 log = logging.getLogger(__name__)
 
@@ -263,6 +264,8 @@ class Gateway:
         sub = ctx.socket(zmq.SUB)
         sub.setsockopt(zmq.LINGER, 0)
         sub.setsockopt(zmq.RCVHWM, 1000)
+        # the largest message it decodes is max_size: a bigger frame is refused as it arrives
+        sub.setsockopt(zmq.MAXMSGSIZE, self.max_size + TOPIC_ROOM)
         for topic in TOPICS:
             sub.setsockopt(zmq.SUBSCRIBE, topic)
         try:

@@ -186,3 +186,53 @@ def test_stats_count_ticks_postures_and_errors(engine):
     assert s["gloves"] == {"g0": {"frames": 3, "stale": False, "attached": ["ann", "right"]}}
     assert s["drops_total"] == 0 and s["snapshot"] is None
     assert engine.counts["error_unknown_actor"] == 1
+
+
+def _boom(*args, **kwargs):
+    raise RuntimeError("secret detail /home/x/scene.py")
+
+
+def test_a_tick_whose_step_raises_is_counted_and_the_engine_runs_on(engine, monkeypatch, caplog):
+    published(engine)
+    monkeypatch.setattr(engine.scene, "step", _boom)
+    with caplog.at_level("WARNING", logger="prehension.server.engine"):
+        engine.tick(1 / 60, T0 + 0.1, T_NS)
+        engine.tick(1 / 60, T0 + 0.2, T_NS)  # the second within the log's interval: counted, not logged
+    stats = engine.stats(T0 + 0.2)
+    assert stats["drops"]["tick_error"] == 2 and stats["ticks"] == 2
+    logged = [r for r in caplog.records if r.exc_info]
+    assert len(logged) == 1 and isinstance(logged[0].exc_info[1], RuntimeError)
+    assert any(isinstance(m, protocol.Posture) for m in published(engine))  # the tick still published
+    monkeypatch.undo()
+    engine.tick(1 / 60, T0 + 0.3, T_NS)
+    assert engine.stats(T0 + 0.3)["drops"]["tick_error"] == 2
+
+
+def test_a_tick_that_raises_after_the_step_is_counted(engine, monkeypatch):
+    monkeypatch.setattr(engine, "_publish_all", _boom)
+    engine.tick(1 / 60, T0 + 0.1, T_NS)
+    assert engine.stats(T0 + 0.1)["drops"]["tick_error"] == 1 and engine.counts["ticks"] == 1
+
+
+def test_a_glove_frame_that_raises_is_counted_and_the_engine_runs_on(engine, monkeypatch, caplog):
+    ok(engine, "attach_glove", actor="ann", side="right", glove="g0", endpoint="tcp://127.0.0.1:9")
+    published(engine)
+    monkeypatch.setattr(engine.scene, "drive_glove", _boom)
+    with caplog.at_level("WARNING", logger="prehension.server.engine"):
+        engine.glove_frame(frame("g0", 1), T0 + 0.01, T_NS)
+    assert engine.stats(T0 + 0.01)["drops"]["glove_frame_error"] == 1
+    assert [r for r in caplog.records if r.exc_info and isinstance(r.exc_info[1], RuntimeError)]
+    monkeypatch.undo()
+    engine.glove_frame(frame("g0", 2), T0 + 0.02, T_NS)
+    postures = [m for m in published(engine) if isinstance(m, protocol.Posture)]
+    assert postures and postures[-1].source.seq == 2
+
+
+def test_an_internal_error_reply_keeps_the_details_in_the_log(engine, monkeypatch, caplog):
+    monkeypatch.setattr(engine.scene, "apply", _boom)
+    with caplog.at_level("ERROR", logger="prehension.server.engine"):
+        r = call(engine, "add_object", **BALL)
+    assert r is not None and not r.ok and r.error.code == "internal"
+    assert r.error.message == "internal error (logged)" and "secret" not in repr(r)
+    assert any("secret detail" in r.getMessage() or (r.exc_info and "secret" in str(r.exc_info[1]))
+               for r in caplog.records)
