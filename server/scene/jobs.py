@@ -125,13 +125,19 @@ class GraspJob:
             h.motion_dofs = arm
         self.stage = "approaching"
 
+    def _object_or_fail(self, scene, a: Actor):
+        """The grasped object, or None after failing the job because it is gone."""
+        try:
+            return scene.get_object(self.object)
+        except SceneError:
+            self._fail(scene, a, f"{self.object!r} is gone")
+            return None
+
     def _close(self, scene, a: Actor) -> None:
         """The pipeline's closing against the world as it is now; start the finger motion."""
         name = self.object
-        try:
-            target = scene.get_object(name)
-        except SceneError:
-            self._fail(scene, a, f"{name!r} is gone")
+        target = self._object_or_fail(scene, a)
+        if target is None:
             return
         obstacles, obstacle_names, spheres, sphere_names = scene._world_near(a, self.sides, name)
         result = pipeline.close(a.model, a.base, self.strategy, a.q, self.sides, [target, *obstacles],
@@ -151,10 +157,8 @@ class GraspJob:
     def _hold(self, scene, a: Actor) -> None:
         """The hands hold the object: the pipeline's contacts and (soft-finger) quality."""
         name = self.object
-        try:
-            obj = scene.get_object(name)
-        except SceneError:
-            self._fail(scene, a, f"{name!r} is gone")
+        obj = self._object_or_fail(scene, a)
+        if obj is None:
             return
         contacts = pipeline.object_contacts(self.closing, name)
         quality_soft = None
